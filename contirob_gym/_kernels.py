@@ -14,7 +14,9 @@ two-point variant of the same scheme; the sixth-order one reaches 1e-8 accuracy 
 where the fourth-order one needs about 256.
 
 The Magnus formulas are usually stated for ``Y' = A Y``; for the right-invariant form
-``g' = g A`` we use ``Omega_right(A) = -Omega_left(-A)``.
+``g' = g A`` we use ``Omega_right(A) = -Omega_left(-A)``. Products that are summed are fused
+multiply-adds with one rounding each (:func:`fma`), which is faster and never less accurate than
+separate rounding, and is the same operation on every lane path and every CPU.
 
 These functions are private: :mod:`contirob_gym.kinematics` validates inputs and calls them.
 """
@@ -26,30 +28,51 @@ import math
 
 import numba
 import numpy as np
+from numba import types
+from numba.extending import intrinsic
 
 _SQRT15 = math.sqrt(15.0)
+
+
+@intrinsic
+def fma(typingctx, a, b, c):
+    """``a * b + c`` with a single rounding (IEEE 754 fusedMultiplyAdd, LLVM ``llvm.fma``).
+
+    Explicit rather than left to the compiler's contraction, so the vectorised and the scalar lane
+    paths round identically and the result does not depend on the CPU (without FMA hardware
+    ``llvm.fma`` calls the correctly rounded libm ``fma``).
+    """
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+
+    return sig, codegen
+
+
 #: LLVM fast-math flags: assume finite values and ignore the sign of zero (inputs are checked
-#: finite). No reassociation or contraction, so results keep the written evaluation order.
+#: finite). No reassociation or implicit contraction, so results keep the written evaluation
+#: order; multiply-adds are fused explicitly with :func:`fma`.
 _FLAGS = {"nnan", "ninf", "nsz"}
 _R12, _R30, _R60, _R240 = 1.0 / 12.0, 1.0 / 30.0, 1.0 / 60.0, 1.0 / 240.0
 #: Taylor coefficients (-1)^m / (2m + j)! of sin(t)/t (j=1), (1-cos t)/t^2 (j=2) and
-#: (t-sin t)/t^3 (j=3)
-_SIN_C = tuple((-1) ** m / math.factorial(2 * m + 1) for m in range(10))
-_COS_C = tuple((-1) ** m / math.factorial(2 * m + 2) for m in range(10))
-_TSIN_C = tuple((-1) ** m / math.factorial(2 * m + 3) for m in range(10))
+#: (t-sin t)/t^3 (j=3), m = 0..7. On the series branch t^2 < 0.36, where the first omitted term
+#: is below 8e-19 of the sum (sin(t)/t; smaller for the others), far under half an ulp.
+_SIN_C = tuple((-1) ** m / math.factorial(2 * m + 1) for m in range(8))
+_COS_C = tuple((-1) ** m / math.factorial(2 * m + 2) for m in range(8))
+_TSIN_C = tuple((-1) ** m / math.factorial(2 * m + 3) for m in range(8))
 
 
 @numba.njit(cache=True, inline="always")
 def _series(x, c):
-    """Evaluate ``sum_m c[m] x^m`` (ten terms) by Horner's rule."""
-    return c[0] + x * (
-        c[1]
-        + x
-        * (
-            c[2]
-            + x * (c[3] + x * (c[4] + x * (c[5] + x * (c[6] + x * (c[7] + x * (c[8] + x * c[9]))))))
-        )
-    )
+    """Evaluate ``sum_m c[m] x^m`` (eight terms) by Horner's rule with fused multiply-adds."""
+    v = fma(x, c[7], c[6])
+    v = fma(x, v, c[5])
+    v = fma(x, v, c[4])
+    v = fma(x, v, c[3])
+    v = fma(x, v, c[2])
+    v = fma(x, v, c[1])
+    return fma(x, v, c[0])
 
 
 #: Lanes per block of the vectorised path. Blocks keep their state in local arrays of this
@@ -78,7 +101,7 @@ def _run_lanes(lo, width, cx, cy, length, n_segments, stride, basis, out_p, out_
             cyl[i, j] = cy[i, lo + j]
     st = np.zeros((12, width))  # R row-major (0..8) and p (9..11)
     ub = np.empty((6, width))  # u_x, u_y at the three Gauss points
-    tw = np.empty((9, width))  # Omega = (w, v) and the exp coefficients ca, cb, cc
+    tw = np.empty((10, width))  # Omega = (w, v), the exp coefficients ca, cb, cc, theta^2
     for j in range(width):
         st[0, j] = 1.0
         st[4, j] = 1.0
@@ -87,22 +110,32 @@ def _run_lanes(lo, width, cx, cy, length, n_segments, stride, basis, out_p, out_
     j_out = 0
     for k in range(n_segments):
         # body angular strain u = (1/L) sum_i c_i T_i(2 s / L - 1) at the three Gauss points
-        for m in range(6):
-            for j in range(width):
-                ub[m, j] = 0.0
-        for i in range(n_modes):
+        # (the first mode initialises ub: x * t equals fma(x, t, 0) exactly)
+        t0 = basis[k, 0, 0] * inv_l
+        t1 = basis[k, 1, 0] * inv_l
+        t2 = basis[k, 2, 0] * inv_l
+        for j in range(width):
+            x = cxl[0, j]
+            y = cyl[0, j]
+            ub[0, j] = x * t0
+            ub[1, j] = y * t0
+            ub[2, j] = x * t1
+            ub[3, j] = y * t1
+            ub[4, j] = x * t2
+            ub[5, j] = y * t2
+        for i in range(1, n_modes):
             t0 = basis[k, 0, i] * inv_l
             t1 = basis[k, 1, i] * inv_l
             t2 = basis[k, 2, i] * inv_l
             for j in range(width):
                 x = cxl[i, j]
                 y = cyl[i, j]
-                ub[0, j] += x * t0
-                ub[1, j] += y * t0
-                ub[2, j] += x * t1
-                ub[3, j] += y * t1
-                ub[4, j] += x * t2
-                ub[5, j] += y * t2
+                ub[0, j] = fma(x, t0, ub[0, j])
+                ub[1, j] = fma(y, t0, ub[1, j])
+                ub[2, j] = fma(x, t1, ub[2, j])
+                ub[3, j] = fma(y, t1, ub[3, j])
+                ub[4, j] = fma(x, t2, ub[4, j])
+                ub[5, j] = fma(y, t2, ub[5, j])
         for j in range(width):
             # Left-form Magnus moments of B = -A, with A = (u, e3) the body twist:
             # a1 = (w1, -h e3), a2 = (w2, 0), a3 = (w3, 0), all w in the xy-plane.
@@ -114,35 +147,35 @@ def _run_lanes(lo, width, cx, cy, length, n_segments, stride, basis, out_p, out_
             w3y = -c_a3 * (ub[5, j] - 2.0 * ub[3, j] + ub[1, j])
             # The general formulas with these structural zeros expanded by hand:
             # C1 = [a1, a2] = (0, 0, z12; h w2y, -h w2x, 0)
-            z12 = w1x * w2y - w1y * w2x
-            z13 = w1x * w3y - w1y * w3x
-            d12 = w1x * w2x + w1y * w2y
+            z12 = fma(w1x, w2y, -(w1y * w2x))
+            z13 = fma(w1x, w3y, -(w1y * w3x))
+            d12 = fma(w1x, w2x, w1y * w2y)
             # left = -20 a1 - a3 + C1
-            lwx = -20.0 * w1x - w3x
-            lwy = -20.0 * w1y - w3y
+            lwx = fma(-20.0, w1x, -w3x)
+            lwy = fma(-20.0, w1y, -w3y)
             lwz = z12
             lvx = h * w2y
             lvy = -h * w2x
             lvz = 20.0 * h
             # right = a2 + C2, C2 = -[a1, 2 a3 + C1] / 60
-            rwx = w2x - w1y * z12 * _R60
-            rwy = w2y + w1x * z12 * _R60
+            rwx = fma(-w1y, z12 * _R60, w2x)
+            rwy = fma(w1x, z12 * _R60, w2y)
             rwz = -z13 * _R30
             rvx = -h * w3y * _R30
             rvy = h * w3x * _R30
             rvz = h * d12 * _R60
             # se(3) bracket [left, right] = (lw x rw, lw x rv - rw x lv)
-            b0 = lwy * rwz - lwz * rwy
-            b1 = lwz * rwx - lwx * rwz
-            b2 = lwx * rwy - lwy * rwx
-            b3 = (lwy * rvz - lwz * rvy) - (rwy * lvz - rwz * lvy)
-            b4 = (lwz * rvx - lwx * rvz) - (rwz * lvx - rwx * lvz)
-            b5 = (lwx * rvy - lwy * rvx) - (rwx * lvy - rwy * lvx)
+            b0 = fma(lwy, rwz, -(lwz * rwy))
+            b1 = fma(lwz, rwx, -(lwx * rwz))
+            b2 = fma(lwx, rwy, -(lwy * rwx))
+            b3 = fma(lwy, rvz, -(lwz * rvy)) - fma(rwy, lvz, -(rwz * lvy))
+            b4 = fma(lwz, rvx, -(lwx * rvz)) - fma(rwz, lvx, -(rwx * lvz))
+            b5 = fma(lwx, rvy, -(lwy * rvx)) - fma(rwx, lvy, -(rwy * lvx))
             # Omega_left = a1 + a3 / 12 + [left, right] / 240, and Omega_right = -Omega_left
-            wx = -(w1x + w3x * _R12 + b0 * _R240)
-            wy = -(w1y + w3y * _R12 + b1 * _R240)
+            wx = -fma(b0, _R240, fma(w3x, _R12, w1x))
+            wy = -fma(b1, _R240, fma(w3y, _R12, w1y))
             wz = -(b2 * _R240)
-            th2 = wx * wx + wy * wy + wz * wz
+            th2 = fma(wz, wz, fma(wy, wy, wx * wx))
             tw[0, j] = wx
             tw[1, j] = wy
             tw[2, j] = wz
@@ -153,15 +186,20 @@ def _run_lanes(lo, width, cx, cy, length, n_segments, stride, basis, out_p, out_
             tw[6, j] = _series(th2, _SIN_C)
             tw[7, j] = _series(th2, _COS_C)
             tw[8, j] = _series(th2, _TSIN_C)
+            tw[9, j] = th2
+        big = 0.0  # largest theta^2 of the block: the scalar pass runs only when one needs it
         for j in range(width):
-            # ... and in closed form for the rare larger rotations (a separate, scalar pass)
-            th2 = tw[0, j] ** 2 + tw[1, j] ** 2 + tw[2, j] ** 2
-            if th2 >= 0.36:
-                th = math.sqrt(th2)
-                sn = math.sin(th)
-                tw[6, j] = sn / th
-                tw[7, j] = (1.0 - math.cos(th)) / th2
-                tw[8, j] = (th - sn) / (th2 * th)
+            big = max(big, tw[9, j])
+        if big >= 0.36:
+            for j in range(width):
+                # ... and in closed form for the rare larger rotations (a separate, scalar pass)
+                th2 = tw[9, j]
+                if th2 >= 0.36:
+                    th = math.sqrt(th2)
+                    sn = math.sin(th)
+                    tw[6, j] = sn / th
+                    tw[7, j] = (1.0 - math.cos(th)) / th2
+                    tw[8, j] = (th - sn) / (th2 * th)
         count += 1
         store = count == stride
         if store:
@@ -184,18 +222,24 @@ def _run_lanes(lo, width, cx, cy, length, n_segments, stride, basis, out_p, out_
             w01 = wx * wy
             w02 = wx * wz
             w12 = wy * wz
-            e00 = 1.0 + cb * w00
-            e01 = -ca * wz + cb * w01
-            e02 = ca * wy + cb * w02
-            e10 = ca * wz + cb * w01
-            e11 = 1.0 + cb * w11
-            e12 = -ca * wx + cb * w12
-            e20 = -ca * wy + cb * w02
-            e21 = ca * wx + cb * w12
-            e22 = 1.0 + cb * w22
-            tx = (1.0 + cc * w00) * vx + (-cb * wz + cc * w01) * vy + (cb * wy + cc * w02) * vz
-            ty = (cb * wz + cc * w01) * vx + (1.0 + cc * w11) * vy + (-cb * wx + cc * w12) * vz
-            tz = (-cb * wy + cc * w02) * vx + (cb * wx + cc * w12) * vy + (1.0 + cc * w22) * vz
+            e00 = fma(cb, w00, 1.0)
+            e01 = fma(cb, w01, -ca * wz)
+            e02 = fma(cb, w02, ca * wy)
+            e10 = fma(cb, w01, ca * wz)
+            e11 = fma(cb, w11, 1.0)
+            e12 = fma(cb, w12, -ca * wx)
+            e20 = fma(cb, w02, -ca * wy)
+            e21 = fma(cb, w12, ca * wx)
+            e22 = fma(cb, w22, 1.0)
+            tx = fma(
+                fma(cb, wy, cc * w02), vz, fma(fma(-cb, wz, cc * w01), vy, fma(cc, w00, 1.0) * vx)
+            )
+            ty = fma(
+                fma(-cb, wx, cc * w12), vz, fma(fma(cc, w11, 1.0), vy, fma(cb, wz, cc * w01) * vx)
+            )
+            tz = fma(
+                fma(cc, w22, 1.0), vz, fma(fma(cb, wx, cc * w12), vy, fma(-cb, wy, cc * w02) * vx)
+            )
             # g <- g exp(Omega): p += R t, R <- R E
             r00 = st[0, j]
             r01 = st[1, j]
@@ -206,18 +250,18 @@ def _run_lanes(lo, width, cx, cy, length, n_segments, stride, basis, out_p, out_
             r20 = st[6, j]
             r21 = st[7, j]
             r22 = st[8, j]
-            st[9, j] += r00 * tx + r01 * ty + r02 * tz
-            st[10, j] += r10 * tx + r11 * ty + r12 * tz
-            st[11, j] += r20 * tx + r21 * ty + r22 * tz
-            st[0, j] = r00 * e00 + r01 * e10 + r02 * e20
-            st[1, j] = r00 * e01 + r01 * e11 + r02 * e21
-            st[2, j] = r00 * e02 + r01 * e12 + r02 * e22
-            st[3, j] = r10 * e00 + r11 * e10 + r12 * e20
-            st[4, j] = r10 * e01 + r11 * e11 + r12 * e21
-            st[5, j] = r10 * e02 + r11 * e12 + r12 * e22
-            st[6, j] = r20 * e00 + r21 * e10 + r22 * e20
-            st[7, j] = r20 * e01 + r21 * e11 + r22 * e21
-            st[8, j] = r20 * e02 + r21 * e12 + r22 * e22
+            st[9, j] = st[9, j] + fma(r02, tz, fma(r01, ty, r00 * tx))
+            st[10, j] = st[10, j] + fma(r12, tz, fma(r11, ty, r10 * tx))
+            st[11, j] = st[11, j] + fma(r22, tz, fma(r21, ty, r20 * tx))
+            st[0, j] = fma(r02, e20, fma(r01, e10, r00 * e00))
+            st[1, j] = fma(r02, e21, fma(r01, e11, r00 * e01))
+            st[2, j] = fma(r02, e22, fma(r01, e12, r00 * e02))
+            st[3, j] = fma(r12, e20, fma(r11, e10, r10 * e00))
+            st[4, j] = fma(r12, e21, fma(r11, e11, r10 * e01))
+            st[5, j] = fma(r12, e22, fma(r11, e12, r10 * e02))
+            st[6, j] = fma(r22, e20, fma(r21, e10, r20 * e00))
+            st[7, j] = fma(r22, e21, fma(r21, e11, r20 * e01))
+            st[8, j] = fma(r22, e22, fma(r21, e12, r20 * e02))
         if store:
             for m in range(9):
                 for j in range(width):

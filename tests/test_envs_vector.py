@@ -57,6 +57,41 @@ def test_vector_env_matches_sync_vector_env(env_id, fake_v0):
     assert terminations > 0 and truncations > 0
 
 
+@pytest.mark.parametrize("env_id", ["ContinuumFitSynthetic-v0", "ContinuumFitNoisy-v0"])
+def test_vector_env_matches_sync_with_random_starts(env_id, fake_v0):
+    # autoresets draw start coefficients (and sensor readings) from every sub-env's generator
+    terminations, truncations = _compare(
+        env_id, 5, 30, seed=3, max_episode_steps=7, success_atol=0.6, start="random"
+    )
+    assert terminations + truncations > 0
+
+
+def test_bad_actions_change_nothing():
+    """A rejected step, with or without pending autoresets, leaves every sub-env as it was."""
+    kwargs = {"num_envs": 5, "vectorization_mode": "vector_entry_point", "max_episode_steps": 3}
+    vec = gym.make_vec("ContinuumFitSynthetic-v0", **kwargs)
+    twin = gym.make_vec("ContinuumFitSynthetic-v0", **kwargs)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (5, 6)).astype(np.float32)
+    mask = np.array([True, False, True, False, False])
+    for env in (vec, twin):  # sub-envs 0 and 2 one step behind the others
+        env.reset(seed=1)
+        env.step(actions)
+        env.reset(options={"reset_mask": mask.copy()})
+    bad = np.zeros((5, 6), np.float32)
+    bad[2, 1] = 1.5
+    rejected_with_resets = 0
+    for t in range(9):
+        pending = vec.unwrapped._autoreset.copy()
+        if not pending[2]:  # an autoresetting sub-env ignores its action
+            with pytest.raises(ValueError, match=r"actions\[2, 1\] must be in \[-1, 1\]"):
+                vec.step(bad)
+            rejected_with_resets += bool(pending.any())
+        actions = rng.uniform(-1, 1, (5, 6)).astype(np.float32)
+        _assert_same(vec.step(actions), twin.step(actions), f"step {t}")
+    assert rejected_with_resets >= 2
+
+
 def test_vector_env_matches_sync_over_the_registered_budget():
     terminations, truncations = _compare("ContinuumFitSynthetic-v0", 64, 205, seed=11)
     assert terminations + truncations == 64  # every sub-env ended once by step 200

@@ -58,10 +58,8 @@ INFO_KEYS = (
     "target_id",
     "coeffs",
 )
-_MASK_KEYS = tuple(f"_{key}" for key in INFO_KEYS)
 # columns of Batch.state
 _MSE1, _MSE2, _FIT, _BEST, _THRESH, _OPT = range(6)
-_FLOAT_COLUMNS = np.array([_MSE1, _MSE2, _FIT, _BEST, _OPT])
 
 
 def obs_size(K: int) -> int:
@@ -151,6 +149,7 @@ def _chunk(
     pos = out_p[c]
     rot = out_r[c]
     scale = 1.0 / (N_DIVISIONS * length * length)
+    inv_l = 1.0 / length  # the observation scales by multiplication: no divisions per step
     n_div = seen.shape[1]
     for b in range(lo, hi):
         col = b - lo
@@ -163,8 +162,8 @@ def _chunk(
                 s_seen += e * e
                 e = p - true[b, i, d]
                 s_true += e * e
-                obs[b, 3 * i + d] = seen[b, i, d] / length
-                obs[b, 3 * n_div + 3 * i + d] = p / length
+                obs[b, 3 * i + d] = seen[b, i, d] * inv_l
+                obs[b, 3 * n_div + 3 * i + d] = p * inv_l
         s_tcp = 0.0
         for d in range(3):
             t = rot[n_div, 3 * d + 2, col]  # t = R(L) e3, column 2 of the row-major R
@@ -175,7 +174,7 @@ def _chunk(
         for a in range(2):
             for k in range(n_modes):
                 j = a * n_modes + k
-                obs[b, 6 * n_div + 6 + j] = (coeffs[b, a, k] - box[2, j]) / box[3, j]
+                obs[b, 6 * n_div + 6 + j] = (coeffs[b, a, k] - box[2, j]) * box[4, j]
         fit = s_true * scale + s_tcp
         state[b, 0] = s_seen * scale
         state[b, 1] = s_tcp
@@ -272,7 +271,9 @@ class Batch:
             )
         self.optimum = np.ascontiguousarray(shapes.optimum(K).fitness, dtype=np.float64)
         lo, hi = config.task.bounds()
-        self.box = np.ascontiguousarray(np.stack([lo, hi, 0.5 * (lo + hi), 0.5 * (hi - lo)]))
+        # rows: lower and upper bounds, centre, half-width, reciprocal half-width
+        half = 0.5 * (hi - lo)
+        self.box = np.ascontiguousarray(np.stack([lo, hi, 0.5 * (lo + hi), half, 1.0 / half]))
         self.coeffs = np.zeros((n, 2, K))
         self.actions = np.zeros((n, 2 * K))
         self.act = np.zeros(n, dtype=np.bool_)
@@ -350,31 +351,58 @@ class Batch:
         tid = opts.get("target_id")
         tid = int(rng.integers(self.n_targets)) if tid is None else self._target_id(tid)
         self.coeffs[b] = self._start(opts.get("start", self.config.start), rng)
-        self.target[b] = tid
-        self.true[b] = self.ideal_points[tid]
-        self.tcp[b] = self.ideal_tcp[tid]
-        opt = self.optimum[tid]
-        self.state[b, _BEST] = np.inf
-        self.state[b, _THRESH] = self.config.success_factor * opt + self.config.success_atol
-        self.state[b, _OPT] = opt
-        self.evals[b] = 0
-        self.success[b] = False
-        self.act[b] = False
+        self._begin(b, tid)
         if self.noise_scale > 0:
             self.read(b, rng)
+
+    def reset_rows(self, rows: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        """:meth:`reset_row` with default options for every row in ``rows`` (the autoreset).
+
+        Each row draws from its own generator in :meth:`reset_row`'s order (target, start,
+        reading), so the episodes are the same as row by row; the bookkeeping is vectorised.
+        """
+        n_targets = self.n_targets
+        tids = np.empty(len(rows), dtype=np.int64)
+        random_start = self.config.start == "random"
+        noisy = self.noise_scale > 0
+        for k, (b, rng) in enumerate(zip(rows, rngs, strict=True)):
+            tid = tids[k] = rng.integers(n_targets)
+            if random_start:
+                self.coeffs[b] = self._start("random", rng)
+            if noisy:
+                noise = rng.standard_normal((N_DIVISIONS, 3))
+                self.seen[b] = self.ideal_points[tid] + self.noise_scale * noise
+        if not random_start:
+            self.coeffs[rows] = 0.0
+        self._begin(rows, tids)
+
+    def _begin(self, rows: int | np.ndarray, tids: int | np.ndarray) -> None:
+        """Point ``rows`` at the ideal shapes ``tids`` and clear their episode bookkeeping."""
+        self.target[rows] = tids
+        self.true[rows] = self.ideal_points[tids]
+        self.tcp[rows] = self.ideal_tcp[tids]
+        opt = self.optimum[tids]
+        self.state[rows, _BEST] = np.inf
+        self.state[rows, _THRESH] = self.config.success_factor * opt + self.config.success_atol
+        self.state[rows, _OPT] = opt
+        self.evals[rows] = 0
+        self.success[rows] = False
+        self.act[rows] = False
 
     def read(self, b: int, rng: np.random.Generator) -> None:
         """Draw row ``b``'s sensor reading: ideal points plus N(0, (sensor_noise L)^2) noise."""
         self.seen[b] = self.true[b] + self.noise_scale * rng.standard_normal((N_DIVISIONS, 3))
 
     # ------------------------------------------------------------------ step
-    def check_actions(self) -> None:
-        """Raise ``ValueError`` naming the first non-finite or out-of-range acting entry."""
-        kind, b, j = _check_actions(self.actions, self.act)
+    def check_actions(self, actions: np.ndarray | None = None) -> None:
+        """Raise ``ValueError`` naming the first non-finite or out-of-range acting entry.
+
+        ``actions`` ``(n, 2K)`` defaults to the :attr:`actions` buffer.
+        """
+        a = self.actions if actions is None else actions
+        kind, b, j = _check_actions(a, self.act)
         if kind:
-            where = f"action[{j}]" if self.actions.shape[0] == 1 else f"actions[{b}, {j}]"
-            what = "finite" if kind == 1 else "in [-1, 1]"
-            raise ValueError(f"{where} must be {what}, got {self.actions[b, j]!r}")
+            raise_bad_action(a, kind, b, j)
 
     def advance(self) -> None:
         """Apply the actions of the acting rows, then evaluate and observe every row."""
@@ -422,24 +450,12 @@ class Batch:
             "coeffs": self.coeffs[b].reshape(-1).copy(),
         }
 
-    def infos(self, mask: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        """Vector-env infos: Gymnasium's ``key`` / ``_key`` layout for the rows in ``mask``.
-
-        ``mask=None`` means every row (the step case); unreported rows hold zeros.
-        """
+    def infos(self, mask: np.ndarray) -> dict[str, np.ndarray]:
+        """Vector-env reset infos: Gymnasium's ``key`` / ``_key`` layout for the rows in ``mask``
+        ``(n,)`` bool; unreported rows hold zeros (the vector step builds its own)."""
         n = self.evals.shape[0]
         state = self.state
         out: dict[str, np.ndarray] = {}
-        if mask is None:
-            # one copy of the float columns and one mask block; every key gets its own row
-            floats = state.T[_FLOAT_COLUMNS]
-            masks = np.ones((len(INFO_KEYS), n), dtype=np.bool_)
-            values = (*floats, self.evals.copy(), self.success.copy(), self.target.copy(),
-                      self.coeffs.reshape(n, -1).copy())  # fmt: skip
-            for i in range(len(INFO_KEYS)):
-                out[INFO_KEYS[i]] = values[i]
-                out[_MASK_KEYS[i]] = masks[i]
-            return out
         columns = (
             state[:, _MSE1],
             state[:, _MSE2],
@@ -457,6 +473,13 @@ class Batch:
             out[key] = arr
             out[f"_{key}"] = mask.copy()
         return out
+
+
+def raise_bad_action(actions: np.ndarray, kind: int, b: int, j: int) -> None:
+    """Raise the ``ValueError`` of :func:`_check_actions`'s finding ``(kind, b, j)``."""
+    where = f"action[{j}]" if actions.shape[0] == 1 else f"actions[{b}, {j}]"
+    what = "finite" if kind == 1 else "in [-1, 1]"
+    raise ValueError(f"{where} must be {what}, got {actions[b, j]!r}")
 
 
 def make_config(

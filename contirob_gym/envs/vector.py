@@ -24,24 +24,85 @@ from contirob_gym.envs import _core
 from contirob_gym.envs.continuum_fit import RENDER_FPS, ContinuumFitEnv, frame_data
 
 
-@numba.njit(cache=True)
-def _episode_ends(
-    acting, state, success, elapsed, max_steps, rewards, terminated, truncated, autoreset
-):
+@numba.njit(cache=True, inline="always")
+def _finish(
+    act, state, success, evals, target, coeffs, elapsed, max_steps, autoreset,
+    floats, flags, ints, coeffs_out,
+):  # fmt: skip
     """Rewards ``-(MSE1 + MSE2)`` (0 for autoreset rows), step counts, termination on success,
-    truncation at ``max_steps`` (``TimeLimit``'s rule) and the next step's autoreset flags."""
-    for b in range(acting.shape[0]):
-        if acting[b]:
-            rewards[b] = -(state[b, 0] + state[b, 1])
+    truncation at ``max_steps`` (``TimeLimit``'s rule) and the next step's autoreset flags, with
+    the info columns. Outputs: ``floats`` ``(6, n)`` rewards, mse1, mse2, fitness, best fitness,
+    optimum; ``flags`` ``(3, n)`` terminated, truncated, success; ``ints`` ``(2, n)`` evaluations,
+    target ids; ``coeffs_out`` ``(n, 2K)`` coefficients."""
+    n_modes = coeffs.shape[2]
+    for b in range(act.shape[0]):
+        if act[b]:
+            floats[0, b] = -(state[b, 0] + state[b, 1])
             elapsed[b] += 1
-            terminated[b] = success[b]
-            truncated[b] = elapsed[b] >= max_steps
+            terminated = success[b]
+            truncated = elapsed[b] >= max_steps
         else:
-            rewards[b] = 0.0
+            floats[0, b] = 0.0
             elapsed[b] = 0
-            terminated[b] = False
-            truncated[b] = False
-        autoreset[b] = terminated[b] or truncated[b]
+            terminated = False
+            truncated = False
+        flags[0, b] = terminated
+        flags[1, b] = truncated
+        flags[2, b] = success[b]
+        autoreset[b] = terminated or truncated
+        floats[1, b] = state[b, 0]
+        floats[2, b] = state[b, 1]
+        floats[3, b] = state[b, 2]
+        floats[4, b] = state[b, 3]
+        floats[5, b] = state[b, 5]
+        ints[0, b] = evals[b]
+        ints[1, b] = target[b]
+        for a in range(2):
+            for k in range(n_modes):
+                coeffs_out[b, a * n_modes + k] = coeffs[b, a, k]
+
+
+@numba.njit(cache=True, inline="always")
+def _start(actions, autoreset, act):
+    """Set ``act = ~autoreset`` and return :func:`_core._check_actions`'s finding."""
+    for b in range(act.shape[0]):
+        act[b] = not autoreset[b]
+    return _core._check_actions(actions, act)
+
+
+@numba.njit(cache=True)
+def _vector_step(
+    actions, autoreset, elapsed, max_steps, parallel, coeffs, act, max_step, box, length,
+    n_segments, stride, basis, seen, true, tcp, cxs, cys, out_p, out_r, state, evals, success,
+    target, obs, floats, flags, ints, coeffs_out,
+):  # fmt: skip
+    """One vector step in one call: the rows not autoresetting act (``act = ~autoreset``), their
+    actions are checked, then every row is advanced by the single env's kernel
+    (:func:`~contirob_gym.envs._core._advance`, its chunks in threads if ``parallel``; the results
+    are the same) and finished (:func:`_finish`).
+
+    Returns ``(0, 0, 0)``, or before changing any state :func:`_core._check_actions`'s finding.
+    """
+    for b in range(act.shape[0]):
+        act[b] = not autoreset[b]
+    kind, bad_row, bad_col = _core._check_actions(actions, act)
+    if kind:
+        return kind, bad_row, bad_col
+    if parallel:
+        _core._advance_parallel(
+            coeffs, actions, act, max_step, box, length, n_segments, stride, basis,
+            seen, true, tcp, cxs, cys, out_p, out_r, state, evals, success, obs,
+        )  # fmt: skip
+    else:
+        _core._advance(
+            coeffs, actions, act, max_step, box, length, n_segments, stride, basis,
+            seen, true, tcp, cxs, cys, out_p, out_r, state, evals, success, obs,
+        )  # fmt: skip
+    _finish(
+        act, state, success, evals, target, coeffs, elapsed, max_steps, autoreset,
+        floats, flags, ints, coeffs_out,
+    )  # fmt: skip
+    return 0, 0, 0
 
 
 class ContinuumFitVectorEnv(VectorEnv):
@@ -65,7 +126,9 @@ class ContinuumFitVectorEnv(VectorEnv):
     -----
     ``reset(options=...)`` takes the single env's options, applied to every reset sub-env
     (``target_id`` may also be a sequence of ``num_envs`` indices), plus Gymnasium's
-    ``reset_mask``. Infos use Gymnasium's vector layout: one array per key with a ``_key`` mask.
+    ``reset_mask``. Infos use Gymnasium's vector layout: one array per key with a ``_key`` mask;
+    after a step every sub-env reports every key, and the masks are one shared read-only
+    all-true array.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -158,27 +221,61 @@ class ContinuumFitVectorEnv(VectorEnv):
         a = np.asarray(actions)
         if a.shape != batch.actions.shape:
             raise ValueError(f"actions must have shape {batch.actions.shape}, got shape {a.shape}")
-        resetting = self._autoreset.copy()
-        acting = ~resetting
-        batch.actions[:] = a
-        batch.act[:] = acting
-        batch.check_actions()
-        for i in np.flatnonzero(resetting):
-            batch.reset_row(int(i), self._rng(i), None)
-        if batch.noise_scale > 0:
-            for i in np.flatnonzero(acting):
-                batch.read(int(i), self._rng(i))
-        batch.act[:] = acting
-        batch.advance()
-        rewards = np.empty(self.num_envs)
-        terminated = np.empty(self.num_envs, dtype=np.bool_)
-        truncated = np.empty(self.num_envs, dtype=np.bool_)
-        _episode_ends(
-            acting, batch.state, batch.success, self._elapsed, self.max_episode_steps,
-            rewards, terminated, truncated, self._autoreset,
+        if a.dtype != np.float32 and a.dtype != np.float64:
+            a = a.astype(np.float64)
+        if batch.noise_scale > 0 or self._autoreset.any():
+            self._prepare(a)
+        n = self.num_envs
+        floats = np.empty((6, n))  # rewards, then the float infos
+        flags = np.empty((3, n), dtype=np.bool_)  # terminated, truncated, is_success
+        ints = np.empty((2, n), dtype=np.int64)  # evaluations, target_id
+        coeffs = np.empty((n, 2 * batch.K))
+        kind, b, j = _vector_step(
+            a, self._autoreset, self._elapsed, self.max_episode_steps, batch.n_chunks > 1,
+            batch.coeffs, batch.act, self.config.max_step, batch.box, batch.length,
+            batch.stride * _core.N_DIVISIONS, batch.stride, batch.basis, batch.seen, batch.true,
+            batch.tcp, batch.cxs, batch.cys, batch.out_p, batch.out_r, batch.state, batch.evals,
+            batch.success, batch.target, batch.obs, floats, flags, ints, coeffs,
         )  # fmt: skip
-        infos = batch.infos()
-        return batch.obs.copy(), rewards, terminated, truncated, infos
+        if kind:
+            _core.raise_bad_action(a, kind, b, j)
+        every = np.ones(n, dtype=np.bool_)  # every sub-env reports every key: one shared mask
+        every.flags.writeable = False
+        infos = {
+            "mse1": floats[1],
+            "_mse1": every,
+            "mse2": floats[2],
+            "_mse2": every,
+            "fitness": floats[3],
+            "_fitness": every,
+            "best_fitness": floats[4],
+            "_best_fitness": every,
+            "optimum": floats[5],
+            "_optimum": every,
+            "evaluations": ints[0],
+            "_evaluations": every,
+            "is_success": flags[2],
+            "_is_success": every,
+            "target_id": ints[1],
+            "_target_id": every,
+            "coeffs": coeffs,
+            "_coeffs": every,
+        }
+        return batch.obs.copy(), floats[0], flags[0], flags[1], infos
+
+    def _prepare(self, actions: np.ndarray) -> None:
+        """Before a step with autoresets or sensor noise: check the actions (so that a bad one
+        changes nothing), reset the rows that ended last step, and draw the acting rows' sensor
+        readings."""
+        batch = self._batch
+        np.logical_not(self._autoreset, out=batch.act)
+        batch.check_actions(actions)
+        rows = np.flatnonzero(self._autoreset)
+        if rows.size:
+            batch.reset_rows(rows, [self._rng(int(i)) for i in rows])
+        if batch.noise_scale > 0:
+            for i in np.flatnonzero(~self._autoreset):
+                batch.read(int(i), self._rng(int(i)))
 
     def render(self):
         if self.render_mode is None:
