@@ -152,3 +152,17 @@ def test_vector_bad_input():
         gym.make_vec("ContinuumFitSynthetic-v0", vectorization_mode="vector_entry_point", noise=1)
     with pytest.raises(ValueError, match="num_threads"):
         ContinuumFitVectorEnv(2, task="synthetic", num_threads=0)
+
+
+def test_step_info_layout():
+    vec = gym.make_vec(
+        "ContinuumFitSynthetic-v0", num_envs=3, vectorization_mode="vector_entry_point"
+    )
+    vec.reset(seed=0)
+    _, rewards, _, _, info = vec.step(np.zeros((3, 6), np.float32))
+    assert list(info) == [name for key in _core.INFO_KEYS for name in (key, f"_{key}")]
+    mask = info["_mse1"]
+    assert mask.all() and not mask.flags.writeable  # one shared, read-only all-true mask
+    with pytest.raises(ValueError, match="read-only"):
+        mask[0] = False
+    np.testing.assert_array_equal(rewards, -(info["mse1"] + info["mse2"]))
