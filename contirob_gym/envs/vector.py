@@ -33,8 +33,9 @@ def _finish(
     truncation at ``max_steps`` (``TimeLimit``'s rule) and the next step's autoreset flags, with
     the info columns. Outputs: ``floats`` ``(6, n)`` rewards, mse1, mse2, fitness, best fitness,
     optimum; ``flags`` ``(3, n)`` terminated, truncated, success; ``ints`` ``(2, n)`` evaluations,
-    target ids; ``coeffs_out`` ``(n, 2K)`` coefficients."""
+    target ids; ``coeffs_out`` ``(n, 2K)`` coefficients. Returns whether any row autoresets."""
     n_modes = coeffs.shape[2]
+    pending = False
     for b in range(act.shape[0]):
         if act[b]:
             floats[0, b] = -(state[b, 0] + state[b, 1])
@@ -50,6 +51,7 @@ def _finish(
         flags[1, b] = truncated
         flags[2, b] = success[b]
         autoreset[b] = terminated or truncated
+        pending = pending or autoreset[b]
         floats[1, b] = state[b, 0]
         floats[2, b] = state[b, 1]
         floats[3, b] = state[b, 2]
@@ -60,6 +62,7 @@ def _finish(
         for a in range(2):
             for k in range(n_modes):
                 coeffs_out[b, a * n_modes + k] = coeffs[b, a, k]
+    return pending
 
 
 @numba.njit(cache=True, inline="always")
@@ -81,13 +84,14 @@ def _vector_step(
     (:func:`~contirob_gym.envs._core._advance`, its chunks in threads if ``parallel``; the results
     are the same) and finished (:func:`_finish`).
 
-    Returns ``(0, 0, 0)``, or before changing any state :func:`_core._check_actions`'s finding.
+    Returns ``(0, 0, 0, pending)`` with ``pending`` 1 when a row autoresets at the next step, or
+    before changing any state :func:`_core._check_actions`'s finding and 0.
     """
     for b in range(act.shape[0]):
         act[b] = not autoreset[b]
     kind, bad_row, bad_col = _core._check_actions(actions, act)
     if kind:
-        return kind, bad_row, bad_col
+        return kind, bad_row, bad_col, 0
     if parallel:
         _core._advance_parallel(
             coeffs, actions, act, max_step, box, length, n_segments, stride, basis,
@@ -98,11 +102,11 @@ def _vector_step(
             coeffs, actions, act, max_step, box, length, n_segments, stride, basis,
             seen, true, tcp, cxs, cys, out_p, out_r, state, evals, success, obs,
         )  # fmt: skip
-    _finish(
+    pending = _finish(
         act, state, success, evals, target, coeffs, elapsed, max_steps, autoreset,
         floats, flags, ints, coeffs_out,
     )  # fmt: skip
-    return 0, 0, 0
+    return 0, 0, 0, int(pending)
 
 
 class ContinuumFitVectorEnv(VectorEnv):
@@ -168,6 +172,7 @@ class ContinuumFitVectorEnv(VectorEnv):
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
+        self._pending = False  # whether a sub-env autoresets at the next step
         self._renderers: list[Any] = []
         template.close()
 
@@ -214,6 +219,7 @@ class ContinuumFitVectorEnv(VectorEnv):
         batch.advance()
         self._elapsed[mask] = 0
         self._autoreset[mask] = False
+        self._pending = bool(self._autoreset.any())
         return batch.obs.copy(), batch.infos(mask)
 
     def step(self, actions):
@@ -223,14 +229,14 @@ class ContinuumFitVectorEnv(VectorEnv):
             raise ValueError(f"actions must have shape {batch.actions.shape}, got shape {a.shape}")
         if a.dtype != np.float32 and a.dtype != np.float64:
             a = a.astype(np.float64)
-        if batch.noise_scale > 0 or self._autoreset.any():
+        if batch.noise_scale > 0 or self._pending:
             self._prepare(a)
         n = self.num_envs
         floats = np.empty((6, n))  # rewards, then the float infos
         flags = np.empty((3, n), dtype=np.bool_)  # terminated, truncated, is_success
         ints = np.empty((2, n), dtype=np.int64)  # evaluations, target_id
         coeffs = np.empty((n, 2 * batch.K))
-        kind, b, j = _vector_step(
+        kind, b, j, pending = _vector_step(
             a, self._autoreset, self._elapsed, self.max_episode_steps, batch.n_chunks > 1,
             batch.coeffs, batch.act, self.config.max_step, batch.box, batch.length,
             batch.stride * _core.N_DIVISIONS, batch.stride, batch.basis, batch.seen, batch.true,
@@ -239,6 +245,7 @@ class ContinuumFitVectorEnv(VectorEnv):
         )  # fmt: skip
         if kind:
             _core.raise_bad_action(a, kind, b, j)
+        self._pending = pending == 1
         every = np.ones(n, dtype=np.bool_)  # every sub-env reports every key: one shared mask
         every.flags.writeable = False
         infos = {
