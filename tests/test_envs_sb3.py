@@ -1,4 +1,4 @@
-"""stable-baselines3 PPO trains on every registered id (tiny budget; a smoke test of the API)."""
+"""stable-baselines3 PPO trains for a few thousand steps on every registered id (API check)."""
 
 from __future__ import annotations
 
@@ -17,9 +17,9 @@ def test_ppo_trains_a_few_rollouts(env_id, fake_v0):
 
     torch.set_num_threads(1)
     env = gym.make(env_id)
-    model = PPO("MlpPolicy", env, n_steps=64, batch_size=64, n_epochs=2, seed=0, device="cpu")
-    model.learn(total_timesteps=1024)
-    assert model.num_timesteps >= 1024
+    model = PPO("MlpPolicy", env, n_steps=512, batch_size=128, n_epochs=2, seed=0, device="cpu")
+    model.learn(total_timesteps=3072)  # six rollouts, fifteen episodes of the paper's budget
+    assert model.num_timesteps >= 3072
     obs, _ = env.reset(seed=0)
     action, _ = model.predict(obs, deterministic=True)
     assert action.shape == env.action_space.shape and np.all(np.abs(action) <= 1)
