@@ -15,8 +15,8 @@ where the fourth-order one needs about 256.
 
 The Magnus formulas are usually stated for ``Y' = A Y``; for the right-invariant form
 ``g' = g A`` we use ``Omega_right(A) = -Omega_left(-A)``. Products that are summed are fused
-multiply-adds with one rounding each (:func:`fma`), which is faster and never less accurate than
-separate rounding, and is the same operation on every lane path and every CPU.
+multiply-adds with one rounding each instead of two (:func:`fma`), which is faster and is the
+same operation on every lane path and every CPU.
 
 These functions are private: :mod:`contirob_gym.kinematics` validates inputs and calls them.
 """
@@ -39,7 +39,7 @@ def fma(typingctx, a, b, c):
     """``a * b + c`` with a single rounding (IEEE 754 fusedMultiplyAdd, LLVM ``llvm.fma``).
 
     Explicit rather than left to the compiler's contraction, so the vectorised and the scalar lane
-    paths round identically and the result does not depend on the CPU (without FMA hardware
+    paths round identically and the operation does not depend on the CPU (without FMA hardware
     ``llvm.fma`` calls the correctly rounded libm ``fma``).
     """
     sig = types.float64(types.float64, types.float64, types.float64)

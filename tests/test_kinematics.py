@@ -277,3 +277,16 @@ def test_bad_input_other_functions():
     with pytest.raises(ValueError, match="n must be an integer"):
         division_poses(np.zeros(6), n=0)
     assert as_coefficients(np.zeros((5, 2, 4))).shape == (5, 2, 4)
+
+
+def test_kernel_multiply_adds_round_once():
+    """The kernel's ``fma`` rounds ``a * b + c`` once, not ``a * b`` and then the sum."""
+    import numba
+
+    from contirob_gym import _kernels
+
+    fused = numba.njit(lambda a, b, c: _kernels.fma(a, b, c))
+    a, b = 1.0 + 2.0**-30, 1.0 - 2.0**-30  # a * b = 1 - 2^-60, which rounds to 1
+    assert a * b - 1.0 == 0.0
+    assert fused(a, b, -1.0) == -(2.0**-60)
+    assert fused(3.0, 0.5, 0.25) == 1.75
