@@ -166,3 +166,20 @@ def test_step_info_layout():
     with pytest.raises(ValueError, match="read-only"):
         mask[0] = False
     np.testing.assert_array_equal(rewards, -(info["mse1"] + info["mse2"]))
+
+
+def test_gymnasium_vector_wrappers_work():
+    from gymnasium.wrappers.vector import DictInfoToList, NormalizeReward, RecordEpisodeStatistics
+
+    vec = gym.make_vec(
+        "ContinuumFitSynthetic-v0",
+        num_envs=4,
+        vectorization_mode="vector_entry_point",
+        max_episode_steps=5,
+    )
+    env = DictInfoToList(RecordEpisodeStatistics(NormalizeReward(vec)))
+    env.reset(seed=0)
+    for _ in range(5):
+        *_, truncated, infos = env.step(np.zeros((4, 6), np.float32))
+    assert truncated.all() and len(infos) == 4
+    assert all(info["episode"]["l"] == 5 and info["evaluations"] == 5 for info in infos)
