@@ -183,3 +183,14 @@ def test_gymnasium_vector_wrappers_work():
         *_, truncated, infos = env.step(np.zeros((4, 6), np.float32))
     assert truncated.all() and len(infos) == 4
     assert all(info["episode"]["l"] == 5 and info["evaluations"] == 5 for info in infos)
+
+
+def test_actions_of_any_real_dtype_and_layout():
+    kwargs = {"num_envs": 3, "vectorization_mode": "vector_entry_point"}
+    vec = gym.make_vec("ContinuumFitSynthetic-v0", **kwargs)
+    twin = gym.make_vec("ContinuumFitSynthetic-v0", **kwargs)
+    vec.reset(seed=0), twin.reset(seed=0)
+    a = np.random.default_rng(0).uniform(-1, 1, (6, 3)).astype(np.float32)
+    for actions in (a.T, a.T.astype(np.float16), a.T.tolist(), a.T.astype(">f4")):
+        reference = np.asarray(actions, dtype=np.float64)  # every dtype converts exactly
+        _assert_same(vec.step(actions), twin.step(reference), str(np.asarray(actions).dtype))

@@ -229,6 +229,8 @@ class ContinuumFitVectorEnv(VectorEnv):
             raise ValueError(f"actions must have shape {batch.actions.shape}, got shape {a.shape}")
         if a.dtype != np.float32 and a.dtype != np.float64:
             a = a.astype(np.float64)
+        elif not a.flags.c_contiguous:  # (one compiled layout)
+            a = np.ascontiguousarray(a)
         if batch.noise_scale > 0 or self._pending:
             self._prepare(a)
         n = self.num_envs
