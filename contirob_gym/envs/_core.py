@@ -200,7 +200,7 @@ def _advance(
         )  # fmt: skip
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(parallel=True)  # not cached: numba's cache of parallel functions can race (#10128)
 def _advance_parallel(
     coeffs, actions, act, max_step, box, length, n_segments, stride, basis,
     seen, true, tcp, cxs, cys, out_p, out_r, state, evals, success, obs,
@@ -404,12 +404,15 @@ class Batch:
         if kind:
             raise_bad_action(a, kind, b, j)
 
-    def advance(self) -> None:
-        """Apply the actions of the acting rows, then evaluate and observe every row."""
+    def advance(self, actions: np.ndarray | None = None) -> None:
+        """Apply the actions of the acting rows, then evaluate and observe every row.
+
+        ``actions`` ``(n, 2K)`` (checked) defaults to the :attr:`actions` buffer.
+        """
         kernel = _advance_parallel if self.n_chunks > 1 else _advance
         kernel(
             self.coeffs,
-            self.actions,
+            self.actions if actions is None else actions,
             self.act,
             self.config.max_step,
             self.box,

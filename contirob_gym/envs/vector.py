@@ -24,7 +24,7 @@ from contirob_gym.envs import _core
 from contirob_gym.envs.continuum_fit import RENDER_FPS, ContinuumFitEnv, frame_data
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _finish(
     act, state, success, evals, target, coeffs, elapsed, max_steps, autoreset,
     floats, flags, ints, coeffs_out,
@@ -65,7 +65,7 @@ def _finish(
     return pending
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _start(actions, autoreset, act):
     """Set ``act = ~autoreset`` and return :func:`_core._check_actions`'s finding."""
     for b in range(act.shape[0]):
@@ -75,33 +75,24 @@ def _start(actions, autoreset, act):
 
 @numba.njit(cache=True)
 def _vector_step(
-    actions, autoreset, elapsed, max_steps, parallel, coeffs, act, max_step, box, length,
-    n_segments, stride, basis, seen, true, tcp, cxs, cys, out_p, out_r, state, evals, success,
-    target, obs, floats, flags, ints, coeffs_out,
+    actions, autoreset, elapsed, max_steps, coeffs, act, max_step, box, length, n_segments,
+    stride, basis, seen, true, tcp, cxs, cys, out_p, out_r, state, evals, success, target, obs,
+    floats, flags, ints, coeffs_out,
 ):  # fmt: skip
-    """One vector step in one call: the rows not autoresetting act (``act = ~autoreset``), their
-    actions are checked, then every row is advanced by the single env's kernel
-    (:func:`~contirob_gym.envs._core._advance`, its chunks in threads if ``parallel``; the results
-    are the same) and finished (:func:`_finish`).
+    """One single-thread vector step in one call: :func:`_start` (the rows not autoresetting
+    act, their actions are checked), the single env's kernel
+    :func:`~contirob_gym.envs._core._advance` on every row, then :func:`_finish`.
 
     Returns ``(0, 0, 0, pending)`` with ``pending`` 1 when a row autoresets at the next step, or
     before changing any state :func:`_core._check_actions`'s finding and 0.
     """
-    for b in range(act.shape[0]):
-        act[b] = not autoreset[b]
-    kind, bad_row, bad_col = _core._check_actions(actions, act)
+    kind, bad_row, bad_col = _start(actions, autoreset, act)
     if kind:
         return kind, bad_row, bad_col, 0
-    if parallel:
-        _core._advance_parallel(
-            coeffs, actions, act, max_step, box, length, n_segments, stride, basis,
-            seen, true, tcp, cxs, cys, out_p, out_r, state, evals, success, obs,
-        )  # fmt: skip
-    else:
-        _core._advance(
-            coeffs, actions, act, max_step, box, length, n_segments, stride, basis,
-            seen, true, tcp, cxs, cys, out_p, out_r, state, evals, success, obs,
-        )  # fmt: skip
+    _core._advance(
+        coeffs, actions, act, max_step, box, length, n_segments, stride, basis,
+        seen, true, tcp, cxs, cys, out_p, out_r, state, evals, success, obs,
+    )  # fmt: skip
     pending = _finish(
         act, state, success, evals, target, coeffs, elapsed, max_steps, autoreset,
         floats, flags, ints, coeffs_out,
@@ -121,7 +112,8 @@ class ContinuumFitVectorEnv(VectorEnv):
     num_threads : int
         Threads of the batched kernel (vector-only keyword). The default 1 is the robust choice
         on a shared or busy machine; 2 or more pays off on idle cores. Results do not depend
-        on it.
+        on it. The threaded kernel is compiled in each process on first use (a few seconds):
+        numba's disk cache is not safe for parallel functions.
     **kwargs
         The arguments of :class:`ContinuumFitEnv` (see its Arguments table); ``render_mode`` may be
         ``None`` or ``"rgb_array"`` (``render`` then returns one frame per sub-env).
@@ -238,15 +230,26 @@ class ContinuumFitVectorEnv(VectorEnv):
         flags = np.empty((3, n), dtype=np.bool_)  # terminated, truncated, is_success
         ints = np.empty((2, n), dtype=np.int64)  # evaluations, target_id
         coeffs = np.empty((n, 2 * batch.K))
-        kind, b, j, pending = _vector_step(
-            a, self._autoreset, self._elapsed, self.max_episode_steps, batch.n_chunks > 1,
-            batch.coeffs, batch.act, self.config.max_step, batch.box, batch.length,
-            batch.stride * _core.N_DIVISIONS, batch.stride, batch.basis, batch.seen, batch.true,
-            batch.tcp, batch.cxs, batch.cys, batch.out_p, batch.out_r, batch.state, batch.evals,
-            batch.success, batch.target, batch.obs, floats, flags, ints, coeffs,
-        )  # fmt: skip
-        if kind:
-            _core.raise_bad_action(a, kind, b, j)
+        if batch.n_chunks == 1:
+            kind, b, j, pending = _vector_step(
+                a, self._autoreset, self._elapsed, self.max_episode_steps, batch.coeffs,
+                batch.act, self.config.max_step, batch.box, batch.length,
+                batch.stride * _core.N_DIVISIONS, batch.stride, batch.basis, batch.seen,
+                batch.true, batch.tcp, batch.cxs, batch.cys, batch.out_p, batch.out_r,
+                batch.state, batch.evals, batch.success, batch.target, batch.obs, floats, flags,
+                ints, coeffs,
+            )  # fmt: skip
+            if kind:
+                _core.raise_bad_action(a, kind, b, j)
+        else:  # the same steps, with the chunks of rows in threads (the same results)
+            kind, b, j = _start(a, self._autoreset, batch.act)
+            if kind:
+                _core.raise_bad_action(a, kind, b, j)
+            batch.advance(a)
+            pending = _finish(
+                batch.act, batch.state, batch.success, batch.evals, batch.target, batch.coeffs,
+                self._elapsed, self.max_episode_steps, self._autoreset, floats, flags, ints, coeffs,
+            )  # fmt: skip
         self._pending = pending == 1
         every = np.ones(n, dtype=np.bool_)  # every sub-env reports every key: one shared mask
         every.flags.writeable = False
