@@ -194,3 +194,40 @@ def test_actions_of_any_real_dtype_and_layout():
     for actions in (a.T, a.T.astype(np.float16), a.T.tolist(), a.T.astype(">f4")):
         reference = np.asarray(actions, dtype=np.float64)  # every dtype converts exactly
         _assert_same(vec.step(actions), twin.step(reference), str(np.asarray(actions).dtype))
+
+
+_CACHED_ROLLOUT = """
+import gymnasium as gym, numpy as np, contirob_gym
+rng = np.random.default_rng(0)
+out = []
+for threads in (1, 2):
+    vec = gym.make_vec("ContinuumFitSynthetic-v0", num_envs=40, max_episode_steps=4,
+                       vectorization_mode="vector_entry_point", num_threads=threads)
+    vec.reset(seed=0)
+    out += [vec.step(rng.uniform(-1, 1, (40, 6)))[1].sum() for _ in range(9)]
+env = gym.make("ContinuumFitSynthetic-v0")
+env.reset(seed=0)
+out.append(env.step(np.zeros(6, np.float32))[1])
+print(repr(out))
+"""
+
+
+def test_rollouts_from_a_warm_numba_cache(tmp_path):
+    """The second process loads every kernel from numba's disk cache and gets the same numbers
+    (a cached function calling a parallel one can crash there, numba issue #8578). About 20 s:
+    the first process compiles everything."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    runs = [
+        subprocess.run(
+            [sys.executable, "-c", _CACHED_ROLLOUT], env=env, capture_output=True, text=True
+        )
+        for _ in range(2)
+    ]
+    for run in runs:
+        assert run.returncode == 0, run.stderr[-2000:]
+    assert runs[0].stdout == runs[1].stdout
+    assert any(tmp_path.rglob("*.nbc"))
