@@ -361,20 +361,18 @@ class Batch:
         Each row draws from its own generator in :meth:`reset_row`'s order (target, start,
         reading), so the episodes are the same as row by row; the bookkeeping is vectorised.
         """
-        n_targets = self.n_targets
         tids = np.empty(len(rows), dtype=np.int64)
         random_start = self.config.start == "random"
-        noisy = self.noise_scale > 0
         for k, (b, rng) in enumerate(zip(rows, rngs, strict=True)):
-            tid = tids[k] = rng.integers(n_targets)
+            tids[k] = rng.integers(self.n_targets)
             if random_start:
                 self.coeffs[b] = self._start("random", rng)
-            if noisy:
-                noise = rng.standard_normal((N_DIVISIONS, 3))
-                self.seen[b] = self.ideal_points[tid] + self.noise_scale * noise
         if not random_start:
             self.coeffs[rows] = 0.0
         self._begin(rows, tids)
+        if self.noise_scale > 0:
+            for b, rng in zip(rows, rngs, strict=True):
+                self.read(b, rng)
 
     def _begin(self, rows: int | np.ndarray, tids: int | np.ndarray) -> None:
         """Point ``rows`` at the ideal shapes ``tids`` and clear their episode bookkeeping."""
