@@ -392,15 +392,11 @@ class Batch:
         self.seen[b] = self.true[b] + self.noise_scale * rng.standard_normal((N_DIVISIONS, 3))
 
     # ------------------------------------------------------------------ step
-    def check_actions(self, actions: np.ndarray | None = None) -> None:
-        """Raise ``ValueError`` naming the first non-finite or out-of-range acting entry.
-
-        ``actions`` ``(n, 2K)`` defaults to the :attr:`actions` buffer.
-        """
-        a = self.actions if actions is None else actions
-        kind, b, j = _check_actions(a, self.act)
+    def check_actions(self) -> None:
+        """Raise ``ValueError`` naming the first non-finite or out-of-range acting entry."""
+        kind, b, j = _check_actions(self.actions, self.act)
         if kind:
-            raise_bad_action(a, kind, b, j)
+            raise_bad_action(self.actions, kind, b, j)
 
     def advance(self, actions: np.ndarray | None = None) -> None:
         """Apply the actions of the acting rows, then evaluate and observe every row.

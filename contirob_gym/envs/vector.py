@@ -280,8 +280,9 @@ class ContinuumFitVectorEnv(VectorEnv):
         changes nothing), reset the rows that ended last step, and draw the acting rows' sensor
         readings."""
         batch = self._batch
-        np.logical_not(self._autoreset, out=batch.act)
-        batch.check_actions(actions)
+        kind, b, j = _start(actions, self._autoreset, batch.act)
+        if kind:
+            _core.raise_bad_action(actions, kind, b, j)
         rows = np.flatnonzero(self._autoreset)
         if rows.size:
             batch.reset_rows(rows, [self._rng(int(i)) for i in rows])
