@@ -314,6 +314,18 @@ def _integrate(cx, cy, length, n_segments, stride, basis, out_p, out_r):
         lo += 1
 
 
+def chebyshev(x: np.ndarray, n_modes: int) -> np.ndarray:
+    """``T_0(x) .. T_{n_modes-1}(x)``, shape ``(*x.shape, n_modes)``, by the recurrence
+    ``T_0 = 1``, ``T_1 = x``, ``T_{i+1} = 2 x T_i - T_{i-1}`` (float64 ``x``, unchecked)."""
+    out = np.empty((*x.shape, n_modes))
+    out[..., 0] = 1.0
+    if n_modes > 1:
+        out[..., 1] = x
+    for i in range(2, n_modes):
+        out[..., i] = 2.0 * x * out[..., i - 1] - out[..., i - 2]
+    return out
+
+
 @functools.lru_cache(maxsize=64)
 def gauss_basis(n_segments: int, n_modes: int) -> np.ndarray:
     """Chebyshev basis at the three Gauss-Legendre points of every segment.
@@ -326,12 +338,7 @@ def gauss_basis(n_segments: int, n_modes: int) -> np.ndarray:
     """
     nodes = 0.5 + (np.arange(3) - 1) * _SQRT15 / 10.0
     x = 2.0 * (np.arange(n_segments)[:, None] + nodes[None, :]) / n_segments - 1.0
-    out = np.empty((n_segments, 3, n_modes))
-    out[..., 0] = 1.0
-    if n_modes > 1:
-        out[..., 1] = x
-    for i in range(2, n_modes):
-        out[..., i] = 2.0 * x * out[..., i - 1] - out[..., i - 2]
+    out = chebyshev(x, n_modes)
     out.flags.writeable = False
     return out
 

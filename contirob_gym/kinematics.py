@@ -122,13 +122,7 @@ def chebyshev_basis(x: np.typing.ArrayLike, K: int) -> np.ndarray:
     x = np.asarray(x, dtype=np.float64)
     if not np.all(np.isfinite(x)):
         raise ValueError("x must be finite, got NaN or infinity")
-    out = np.empty((*x.shape, K))
-    out[..., 0] = 1.0
-    if K > 1:
-        out[..., 1] = x
-    for i in range(2, K):
-        out[..., i] = 2.0 * x * out[..., i - 1] - out[..., i - 2]
-    return out
+    return _kernels.chebyshev(x, K)
 
 
 def curvature(
