@@ -283,7 +283,7 @@ def test_kernel_multiply_adds_round_once():
     """The kernel's ``fma`` rounds ``a * b + c`` once, not ``a * b`` and then the sum."""
     import numba
 
-    from contirob_gym import _kernels
+    from contirob_gym.kinematics import _kernels
 
     fused = numba.njit(lambda a, b, c: _kernels.fma(a, b, c))
     a, b = 1.0 + 2.0**-30, 1.0 - 2.0**-30  # a * b = 1 - 2^-60, which rounds to 1

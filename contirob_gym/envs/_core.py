@@ -4,7 +4,7 @@
 :class:`~contirob_gym.envs.vector.ContinuumFitVectorEnv` one of ``num_envs`` rows, so both apply
 the same arithmetic in the same order and agree bit for bit. One :meth:`Batch.advance` call adds
 the scaled actions to the coefficients (clipped to the task's box), integrates every row's
-backbone with :func:`contirob_gym._kernels._integrate` (DESIGN.md section 1) and writes the two
+backbone with :func:`contirob_gym.kinematics._kernels._integrate` (DESIGN.md section 1) and writes the two
 objectives of DESIGN.md section 2,
 
     MSE1 = (1/8) sum_{i=1}^{8} |p(s_i) - q_i|^2 / L^2,     MSE2 = |t(L) - t_ideal|^2,
@@ -24,7 +24,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from contirob_gym import _kernels
+from contirob_gym.kinematics import _kernels
 from contirob_gym.datasets import ShapeSet
 from contirob_gym.kinematics import N_DIVISIONS
 from contirob_gym.tasks import Task

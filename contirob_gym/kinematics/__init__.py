@@ -13,7 +13,7 @@ ordered ``(c_x0, ..., c_x{K-1}, c_y0, ..., c_y{K-1})``. See :func:`as_coefficien
 two layouts are told apart.
 
 The integration is a sixth-order Magnus method with the exact SE(3) exponential per segment
-(:mod:`contirob_gym._kernels`); the legacy semantics of the source paper's Grasshopper script are
+(:mod:`contirob_gym.kinematics._kernels`); the legacy semantics of the source paper's Grasshopper script are
 kept separately as :func:`legacy_grasshopper_points`.
 """
 
@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from contirob_gym import _kernels
+from contirob_gym.kinematics import _kernels
 
 #: Default number of Magnus segments: positions and rotations within 3e-8 of a converged
 #: reference for every K = 3 coefficient vector with all |c| <= 2 pi (see ``contirob bench
@@ -218,7 +218,7 @@ def forward_kinematics(
     """Integrate the backbone ``g' = g hat(u, e3)``, ``g(0) = I``, for a batch of coefficients.
 
     Sixth-order Magnus integrator with three Gauss-Legendre points per segment and the exact SE(3)
-    exponential (see :mod:`contirob_gym._kernels`), compiled with numba.
+    exponential (see :mod:`contirob_gym.kinematics._kernels`), compiled with numba.
 
     Parameters
     ----------
