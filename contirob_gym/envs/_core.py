@@ -4,29 +4,27 @@
 :class:`~contirob_gym.envs.vector.ContinuumFitVectorEnv` one of ``num_envs`` rows, so both apply
 the same arithmetic in the same order and agree bit for bit. One :meth:`Batch.advance` call adds
 the scaled actions to the coefficients (clipped to the task's box), integrates every row's
-backbone with :func:`contirob_gym.kinematics._kernels._integrate` (DESIGN.md section 1) and writes the two
-objectives of DESIGN.md section 2,
+backbone (DESIGN.md section 1) and writes the two objectives of DESIGN.md section 2,
 
     MSE1 = (1/8) sum_{i=1}^{8} |p(s_i) - q_i|^2 / L^2,     MSE2 = |t(L) - t_ideal|^2,
 
 with ``q_i`` the ideal points the reward sees (the noisy reading in the noisy-sensing variant), the
 true fitness against the noise-free ideal points, the best-so-far fitness, the success flag and the
-float32 observation.
+float32 observation. The compiled step is :func:`contirob_gym.kinematics.fused.advance` (kept
+next to the integrator it calls, so that numba's disk cache sees every change).
 """
 
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 from typing import Any
 
 import numba
 import numpy as np
 
-from contirob_gym.kinematics import _kernels
 from contirob_gym.datasets import ShapeSet
-from contirob_gym.kinematics import N_DIVISIONS
+from contirob_gym.kinematics import N_DIVISIONS, fused
 from contirob_gym.tasks import Task
 
 #: Observation layout (flat float32): index ranges of the blocks; coefficients follow at 54.
@@ -100,121 +98,6 @@ def _finite_float(value: Any, name: str, low: float, high: float = np.inf) -> fl
     if not np.isfinite(out) or not low <= out <= high:
         raise ValueError(f"{name} must be a finite number in [{low}, {high}], got {value!r}")
     return out
-
-
-@numba.njit(cache=True)
-def _check_actions(actions, act):
-    """First bad action entry of an acting row: ``(kind, row, index)``, kind 0 ok / 1 NaN-inf / 2
-    outside [-1, 1]."""
-    for b in range(actions.shape[0]):
-        if act[b]:
-            for j in range(actions.shape[1]):
-                x = actions[b, j]
-                if not math.isfinite(x):
-                    return 1, b, j
-                if x < -1.0 or x > 1.0:
-                    return 2, b, j
-    return 0, 0, 0
-
-
-@numba.njit(cache=True, inline="always")
-def _chunk(
-    c, per, coeffs, actions, act, max_step, box, length, n_segments, stride, basis,
-    seen, true, tcp, cxs, cys, out_p, out_r, state, evals, success, obs,
-):  # fmt: skip
-    """Advance rows ``[c * per, c * per + per)`` (chunk ``c``): update, integrate, finish.
-
-    ``cxs[c]``, ``cys[c]`` ``(K, per)`` are the chunk's structure-of-arrays coefficients and
-    ``out_p[c]`` ``(9, 3, per)``, ``out_r[c]`` ``(9, 9, per)`` its division-node poses.
-    """
-    n_modes = coeffs.shape[2]
-    lo = c * per
-    hi = min(coeffs.shape[0], lo + per)
-    # c <- clip(c + max_step * a, lo, hi) for the acting rows
-    for b in range(lo, hi):
-        if act[b]:
-            for a in range(2):
-                for k in range(n_modes):
-                    j = a * n_modes + k
-                    x = coeffs[b, a, k] + max_step * actions[b, j]
-                    if x < box[0, j]:
-                        x = box[0, j]
-                    elif x > box[1, j]:
-                        x = box[1, j]
-                    coeffs[b, a, k] = x
-        for k in range(n_modes):
-            cxs[c, k, b - lo] = coeffs[b, 0, k]
-            cys[c, k, b - lo] = coeffs[b, 1, k]
-    _kernels._integrate(cxs[c], cys[c], length, n_segments, stride, basis, out_p[c], out_r[c])
-    pos = out_p[c]
-    rot = out_r[c]
-    scale = 1.0 / (N_DIVISIONS * length * length)
-    inv_l = 1.0 / length  # the observation scales by multiplication: no divisions per step
-    n_div = seen.shape[1]
-    for b in range(lo, hi):
-        col = b - lo
-        s_seen = 0.0
-        s_true = 0.0
-        for i in range(n_div):
-            for d in range(3):
-                p = pos[i + 1, d, col]
-                e = p - seen[b, i, d]
-                s_seen += e * e
-                e = p - true[b, i, d]
-                s_true += e * e
-                obs[b, 3 * i + d] = seen[b, i, d] * inv_l
-                obs[b, 3 * n_div + 3 * i + d] = p * inv_l
-        s_tcp = 0.0
-        for d in range(3):
-            t = rot[n_div, 3 * d + 2, col]  # t = R(L) e3, column 2 of the row-major R
-            e = t - tcp[b, d]
-            s_tcp += e * e
-            obs[b, 6 * n_div + d] = tcp[b, d]
-            obs[b, 6 * n_div + 3 + d] = t
-        for a in range(2):
-            for k in range(n_modes):
-                j = a * n_modes + k
-                obs[b, 6 * n_div + 6 + j] = (coeffs[b, a, k] - box[2, j]) * box[4, j]
-        fit = s_true * scale + s_tcp
-        state[b, 0] = s_seen * scale
-        state[b, 1] = s_tcp
-        state[b, 2] = fit
-        if act[b]:
-            evals[b] += 1
-            if fit < state[b, 3]:
-                state[b, 3] = fit
-            success[b] = fit <= state[b, 4]
-
-
-@numba.njit(cache=True)
-def _advance(
-    coeffs, actions, act, max_step, box, length, n_segments, stride, basis,
-    seen, true, tcp, cxs, cys, out_p, out_r, state, evals, success, obs,
-):  # fmt: skip
-    """Serial step kernel: every chunk in turn (one chunk for the single env)."""
-    per = cxs.shape[2]
-    for c in range(cxs.shape[0]):
-        _chunk(
-            c, per, coeffs, actions, act, max_step, box, length, n_segments, stride, basis,
-            seen, true, tcp, cxs, cys, out_p, out_r, state, evals, success, obs,
-        )  # fmt: skip
-
-
-@numba.njit(parallel=True)  # not cached: numba's cache of parallel functions can race (#10128)
-def _advance_parallel(
-    coeffs, actions, act, max_step, box, length, n_segments, stride, basis,
-    seen, true, tcp, cxs, cys, out_p, out_r, state, evals, success, obs,
-):  # fmt: skip
-    """:func:`_advance` with the chunks run in parallel threads.
-
-    A row's arithmetic does not depend on its chunk or lane, so results are bit-identical.
-    """
-    per = cxs.shape[2]
-    for c in numba.prange(cxs.shape[0]):
-        _chunk(
-            c, per, coeffs, actions, act, max_step, box, length, n_segments, stride, basis,
-            seen, true, tcp, cxs, cys, out_p, out_r, state, evals, success, obs,
-        )  # fmt: skip
 
 
 class Batch:
@@ -294,7 +177,7 @@ class Batch:
         self.obs = np.zeros((n, obs_size(K)), dtype=np.float32)
         self.stride = -(-config.n_segments // N_DIVISIONS)
         self.noise_scale = config.sensor_noise * self.length
-        self.basis = _kernels.gauss_basis(self.stride * N_DIVISIONS, K)
+        self.basis = fused.gauss_basis(self.stride * N_DIVISIONS, K)
 
     # ------------------------------------------------------------------ reset
     def _target_id(self, value: Any) -> int:
@@ -394,7 +277,7 @@ class Batch:
     # ------------------------------------------------------------------ step
     def check_actions(self) -> None:
         """Raise ``ValueError`` naming the first non-finite or out-of-range acting entry."""
-        kind, b, j = _check_actions(self.actions, self.act)
+        kind, b, j = fused.check_actions(self.actions, self.act)
         if kind:
             raise_bad_action(self.actions, kind, b, j)
 
@@ -403,7 +286,7 @@ class Batch:
 
         ``actions`` ``(n, 2K)`` (checked) defaults to the :attr:`actions` buffer.
         """
-        kernel = _advance_parallel if self.n_chunks > 1 else _advance
+        kernel = fused.advance_parallel if self.n_chunks > 1 else fused.advance
         kernel(
             self.coeffs,
             self.actions if actions is None else actions,
@@ -473,7 +356,8 @@ class Batch:
 
 
 def raise_bad_action(actions: np.ndarray, kind: int, b: int, j: int) -> None:
-    """Raise the ``ValueError`` of :func:`_check_actions`'s finding ``(kind, b, j)``."""
+    """Raise the ``ValueError`` of :func:`~contirob_gym.kinematics.fused.check_actions`'s finding
+    ``(kind, b, j)``."""
     where = f"action[{j}]" if actions.shape[0] == 1 else f"actions[{b}, {j}]"
     what = "finite" if kind == 1 else "in [-1, 1]"
     raise ValueError(f"{where} must be {what}, got {actions[b, j]!r}")

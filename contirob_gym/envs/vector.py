@@ -7,14 +7,15 @@ kernel call (optionally multi-threaded). It reproduces
 ``SyncVectorEnv`` over ``gymnasium.make`` copies exactly, step for step, under the same seeds:
 sub-env ``i`` owns its generator (seed ``seed + i`` for an int seed), episodes are truncated after
 ``max_episode_steps`` steps, and autoreset is Gymnasium 1.x's default next-step mode (the step after
-an episode ends resets that sub-env, ignores its action and returns reward 0).
+an episode ends resets that sub-env, ignores its action and returns reward 0). The compiled step
+is :mod:`contirob_gym.kinematics.fused`'s ``vector_step`` with one thread, else ``vector_start``,
+``advance_parallel`` and ``vector_finish``.
 """
 
 from __future__ import annotations
 
 from typing import Any, ClassVar
 
-import numba
 import numpy as np
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -22,82 +23,7 @@ from gymnasium.vector.utils import batch_space
 
 from contirob_gym.envs import _core
 from contirob_gym.envs.continuum_fit import RENDER_FPS, ContinuumFitEnv, frame_data
-
-
-@numba.njit(cache=True)
-def _finish(
-    act, state, success, evals, target, coeffs, elapsed, max_steps, autoreset,
-    floats, flags, ints, coeffs_out,
-):  # fmt: skip
-    """Rewards ``-(MSE1 + MSE2)`` (0 for autoreset rows), step counts, termination on success,
-    truncation at ``max_steps`` (``TimeLimit``'s rule) and the next step's autoreset flags, with
-    the info columns. Outputs: ``floats`` ``(6, n)`` rewards, mse1, mse2, fitness, best fitness,
-    optimum; ``flags`` ``(3, n)`` terminated, truncated, success; ``ints`` ``(2, n)`` evaluations,
-    target ids; ``coeffs_out`` ``(n, 2K)`` coefficients. Returns whether any row autoresets."""
-    n_modes = coeffs.shape[2]
-    pending = False
-    for b in range(act.shape[0]):
-        if act[b]:
-            floats[0, b] = -(state[b, 0] + state[b, 1])
-            elapsed[b] += 1
-            terminated = success[b]
-            truncated = elapsed[b] >= max_steps
-        else:
-            floats[0, b] = 0.0
-            elapsed[b] = 0
-            terminated = False
-            truncated = False
-        flags[0, b] = terminated
-        flags[1, b] = truncated
-        flags[2, b] = success[b]
-        autoreset[b] = terminated or truncated
-        pending = pending or autoreset[b]
-        floats[1, b] = state[b, 0]
-        floats[2, b] = state[b, 1]
-        floats[3, b] = state[b, 2]
-        floats[4, b] = state[b, 3]
-        floats[5, b] = state[b, 5]
-        ints[0, b] = evals[b]
-        ints[1, b] = target[b]
-        for a in range(2):
-            for k in range(n_modes):
-                coeffs_out[b, a * n_modes + k] = coeffs[b, a, k]
-    return pending
-
-
-@numba.njit(cache=True)
-def _start(actions, autoreset, act):
-    """Set ``act = ~autoreset`` and return :func:`_core._check_actions`'s finding."""
-    for b in range(act.shape[0]):
-        act[b] = not autoreset[b]
-    return _core._check_actions(actions, act)
-
-
-@numba.njit(cache=True)
-def _vector_step(
-    actions, autoreset, elapsed, max_steps, coeffs, act, max_step, box, length, n_segments,
-    stride, basis, seen, true, tcp, cxs, cys, out_p, out_r, state, evals, success, target, obs,
-    floats, flags, ints, coeffs_out,
-):  # fmt: skip
-    """One single-thread vector step in one call: :func:`_start` (the rows not autoresetting
-    act, their actions are checked), the single env's kernel
-    :func:`~contirob_gym.envs._core._advance` on every row, then :func:`_finish`.
-
-    Returns ``(0, 0, 0, pending)`` with ``pending`` 1 when a row autoresets at the next step, or
-    before changing any state :func:`_core._check_actions`'s finding and 0.
-    """
-    kind, bad_row, bad_col = _start(actions, autoreset, act)
-    if kind:
-        return kind, bad_row, bad_col, 0
-    _core._advance(
-        coeffs, actions, act, max_step, box, length, n_segments, stride, basis,
-        seen, true, tcp, cxs, cys, out_p, out_r, state, evals, success, obs,
-    )  # fmt: skip
-    pending = _finish(
-        act, state, success, evals, target, coeffs, elapsed, max_steps, autoreset,
-        floats, flags, ints, coeffs_out,
-    )  # fmt: skip
-    return 0, 0, 0, int(pending)
+from contirob_gym.kinematics import fused
 
 
 class ContinuumFitVectorEnv(VectorEnv):
@@ -231,7 +157,7 @@ class ContinuumFitVectorEnv(VectorEnv):
         ints = np.empty((2, n), dtype=np.int64)  # evaluations, target_id
         coeffs = np.empty((n, 2 * batch.K))
         if batch.n_chunks == 1:
-            kind, b, j, pending = _vector_step(
+            kind, b, j, pending = fused.vector_step(
                 a, self._autoreset, self._elapsed, self.max_episode_steps, batch.coeffs,
                 batch.act, self.config.max_step, batch.box, batch.length,
                 batch.stride * _core.N_DIVISIONS, batch.stride, batch.basis, batch.seen,
@@ -242,11 +168,11 @@ class ContinuumFitVectorEnv(VectorEnv):
             if kind:
                 _core.raise_bad_action(a, kind, b, j)
         else:  # the same steps, with the chunks of rows in threads (the same results)
-            kind, b, j = _start(a, self._autoreset, batch.act)
+            kind, b, j = fused.vector_start(a, self._autoreset, batch.act)
             if kind:
                 _core.raise_bad_action(a, kind, b, j)
             batch.advance(a)
-            pending = _finish(
+            pending = fused.vector_finish(
                 batch.act, batch.state, batch.success, batch.evals, batch.target, batch.coeffs,
                 self._elapsed, self.max_episode_steps, self._autoreset, floats, flags, ints, coeffs,
             )  # fmt: skip
@@ -280,7 +206,7 @@ class ContinuumFitVectorEnv(VectorEnv):
         changes nothing), reset the rows that ended last step, and draw the acting rows' sensor
         readings."""
         batch = self._batch
-        kind, b, j = _start(actions, self._autoreset, batch.act)
+        kind, b, j = fused.vector_start(actions, self._autoreset, batch.act)
         if kind:
             _core.raise_bad_action(actions, kind, b, j)
         rows = np.flatnonzero(self._autoreset)

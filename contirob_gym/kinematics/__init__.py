@@ -13,8 +13,8 @@ ordered ``(c_x0, ..., c_x{K-1}, c_y0, ..., c_y{K-1})``. See :func:`as_coefficien
 two layouts are told apart.
 
 The integration is a sixth-order Magnus method with the exact SE(3) exponential per segment
-(:mod:`contirob_gym.kinematics._kernels`); the legacy semantics of the source paper's Grasshopper script are
-kept separately as :func:`legacy_grasshopper_points`.
+(:mod:`contirob_gym.kinematics._kernels`); the legacy semantics of the source paper's Grasshopper
+script are kept separately as :func:`legacy_grasshopper_points`.
 """
 
 from __future__ import annotations

@@ -2,7 +2,9 @@
 
 Everything drawn comes from the Python package (DESIGN.md sections 1 and 2): the backbone from
 :func:`~contirob_gym.kinematics.forward_kinematics`, the objectives from
-:func:`~contirob_gym.metrics.evaluate_coefficients`. The page only projects the points it gets.
+:func:`~contirob_gym.metrics.mse1` and :func:`~contirob_gym.metrics.mse2` of its division points
+and TCP (the numbers of :func:`~contirob_gym.metrics.evaluate_coefficients`, with one integration
+per shape). The page only projects the points it gets.
 Every method returns plain JSON-ready data; bad input raises ``ValueError`` naming the argument.
 """
 
@@ -16,8 +18,14 @@ import numpy as np
 
 from contirob_gym import datasets
 from contirob_gym.datasets import ShapeSet
-from contirob_gym.kinematics import DEFAULT_SEGMENTS, division_points, forward_kinematics
-from contirob_gym.metrics import evaluate_coefficients
+from contirob_gym.kinematics import (
+    DEFAULT_SEGMENTS,
+    N_DIVISIONS,
+    division_points,
+    forward_kinematics,
+    tcp_vector,
+)
+from contirob_gym.metrics import mse1, mse2
 from contirob_gym.tasks import Task, get_task
 from contirob_gym.viewer.runs import RunError, RunReplay
 
@@ -26,6 +34,9 @@ DEFAULT_TASK = "paper"
 FALLBACK_TASK = "synthetic"
 #: Segments of the drawn population backbones (the slider's model uses DEFAULT_SEGMENTS).
 POPULATION_SEGMENTS = 24
+#: The slider's backbone is integrated once, on a grid that contains the division points, and
+#: gives the drawn nodes, the division points, the TCP and both objectives.
+assert DEFAULT_SEGMENTS % N_DIVISIONS == 0
 #: Decimals kept for drawn coordinates (far below a pixel).
 DRAW_DECIMALS = 6
 
@@ -191,17 +202,21 @@ class ViewerApp:
         coeffs = self.check_coeffs(np.asarray(coeffs, dtype=np.float64).reshape(2 * K))
         i = self.index_of(target_id)
         s = self.shapes
+        # one integration for everything: the division points s_i = i L / 8 and the tip are
+        # nodes of the grid, identical to metrics.evaluate_coefficients' strided integration
         res = forward_kinematics(coeffs, s.length, DEFAULT_SEGMENTS, K=K)
-        m1, m2 = evaluate_coefficients(coeffs, s.division_points[i], s.tcp[i], s.length, K=K)
-        m1, m2 = float(m1), float(m2)
+        points = division_points(res)
+        tcp = tcp_vector(res)
+        m1 = float(mse1(points, s.division_points[i], s.length))
+        m2 = float(mse2(tcp, s.tcp[i]))
         opt = s.optima.get(K)
         optimum = None if opt is None else float(opt.fitness[i])
         return {
             "coeffs": coeffs.tolist(),
             "target": str(target_id),
             "backbone": _points(res.positions),
-            "division_points": _points(division_points(res)),
-            "tcp": _points(res.tangents[-1]),
+            "division_points": _points(points),
+            "tcp": _points(tcp),
             "mse1": m1,
             "mse2": m2,
             "fitness": m1 + m2,
