@@ -17,29 +17,11 @@ from contirob_gym.kinematics import (
     DEFAULT_SEGMENTS,
     N_DIVISIONS,
     _check_length,
-    division_poses,
+    evaluate,
+    sum_of_squares,
 )
 
-
-def sum_of_squares(d: np.ndarray) -> np.ndarray:
-    """``sum_j d[..., j]**2`` accumulated left to right over the last axis.
-
-    A fixed order of elementwise additions, so a value never depends on the batch it is computed
-    in (``np.einsum`` and ``np.sum`` reductions can differ in the last bit between batch shapes).
-
-    Parameters
-    ----------
-    d : ndarray, shape (..., m)
-
-    Returns
-    -------
-    ndarray, shape (...)
-    """
-    sq = d * d
-    acc = sq[..., 0].copy()
-    for j in range(1, sq.shape[-1]):
-        acc += sq[..., j]
-    return acc
+__all__ = ["evaluate_coefficients", "fitness", "mse1", "mse2", "sum_of_squares"]
 
 
 def _as_array(x: np.typing.ArrayLike, name: str, tail: tuple[int, ...]) -> np.ndarray:
@@ -145,5 +127,5 @@ def evaluate_coefficients(
     -------
     mse1, mse2 : ndarray, shape (...)
     """
-    points, tcp = division_poses(coeffs, length, N_DIVISIONS, n_segments, K=K)
-    return mse1(points, ideal_points, length), mse2(tcp, ideal_tcp)
+    ev = evaluate(coeffs, ideal_points, ideal_tcp, length, n_segments, K=K)
+    return ev.mse1, ev.mse2

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-from contirob_gym.kinematics import N_DIVISIONS, division_poses
+from contirob_gym.kinematics import N_DIVISIONS, evaluate
 
 #: Relative step of the central-difference Jacobian (cube root of machine epsilon, scaled).
 _FD_STEP = 1e-6
@@ -56,15 +56,12 @@ class _Residuals:
         self.t = np.asarray(ideal_tcp, float).reshape(3)
         self.length = float(length)
         self.K = K
-        self.scale = 1.0 / (self.length * np.sqrt(N_DIVISIONS))
         n = 2 * K
         self._steps = np.concatenate([np.eye(n), -np.eye(n)]) * _FD_STEP
 
     def batch(self, c: np.ndarray) -> np.ndarray:
         """Residuals of a batch of flat coefficient vectors, shape ``(B, 27)``."""
-        p, t = division_poses(c, self.length, K=self.K)
-        r1 = (p - self.q).reshape(len(c), -1) * self.scale
-        return np.concatenate([r1, t - self.t], axis=1)
+        return evaluate(c, self.q, self.t, self.length, K=self.K).residuals
 
     def __call__(self, c: np.ndarray) -> np.ndarray:
         return self.batch(c[None])[0]

@@ -19,11 +19,15 @@ from dataclasses import dataclass
 import numpy as np
 from pymoo.core.problem import Problem
 
-from contirob_gym.kinematics import DEFAULT_SEGMENTS, N_DIVISIONS, division_poses
-from contirob_gym.metrics import sum_of_squares
+from contirob_gym.kinematics import (
+    DEFAULT_SEGMENTS,
+    N_DIVISIONS,
+    N_RESIDUALS,
+    Evaluation,
+    evaluate,
+)
 
-#: Number of residuals: 8 division points x 3 coordinates, then the 3 TCP components.
-N_RESIDUALS = 3 * N_DIVISIONS + 3
+__all__ = ["N_RESIDUALS", "Evaluation", "SearchSpace", "ShapeFitProblem"]
 
 
 @dataclass(frozen=True)
@@ -90,37 +94,6 @@ class SearchSpace:
         return rng.uniform(self.lower, self.upper, size=(int(n), self.dim))
 
 
-@dataclass(frozen=True)
-class Evaluation:
-    """Objectives of a batch of candidates.
-
-    Attributes
-    ----------
-    mse1, mse2 : ndarray, shape (n,)
-        The two objectives of DESIGN.md section 2.
-    residuals : ndarray, shape (n, 27)
-        ``r`` with ``sum(r**2) = MSE1 + MSE2``: the 24 scaled point differences
-        ``(p - p_ideal) / (L sqrt 8)`` then the 3 TCP differences ``t - t_ideal``.
-    """
-
-    mse1: np.ndarray
-    mse2: np.ndarray
-    residuals: np.ndarray
-
-    @property
-    def F(self) -> np.ndarray:
-        """Objective matrix ``[MSE1, MSE2]``, shape ``(n, 2)``."""
-        return np.column_stack([self.mse1, self.mse2])
-
-    @property
-    def fitness(self) -> np.ndarray:
-        """Scalar fitness ``MSE1 + MSE2``, shape ``(n,)``."""
-        return self.mse1 + self.mse2
-
-    def __len__(self) -> int:
-        return int(self.mse1.shape[0])
-
-
 class ShapeFitProblem(Problem):
     """Fit the Chebyshev model to one ideal shape: ``X (n, 2K) -> F = [MSE1, MSE2] (n, 2)``.
 
@@ -172,23 +145,22 @@ class ShapeFitProblem(Problem):
             SearchSpace(*task.bounds()),
         )
 
-    def evaluate_batch(self, X: np.typing.ArrayLike) -> Evaluation:
+    def evaluate_batch(self, X: np.typing.ArrayLike, *, jacobian: bool = False) -> Evaluation:
         """Objectives and residuals of a batch ``X`` of shape ``(n, 2K)`` (checked, not clipped).
 
-        The same numbers as :func:`contirob_gym.metrics.evaluate_coefficients` up to rounding
-        (relative 1e-15), but independent of the batch: each row's sums run in a fixed order.
+        Through the one evaluator, :func:`contirob_gym.kinematics.evaluate`: each row's sums run
+        in a fixed order, so a value does not depend on the batch. With ``jacobian=True`` the
+        evaluation also carries ``dr/dc``, shape ``(n, 27, 2K)`` (the analytic Jacobian).
         """
         arr = self.space.check(X)
-        points, tcp = division_poses(arr, self.length, N_DIVISIONS, self.n_segments, K=self.space.K)
-        d_points = (points - self.ideal_points).reshape(arr.shape[0], 3 * N_DIVISIONS)
-        residuals = np.concatenate(
-            [d_points / (self.length * np.sqrt(N_DIVISIONS)), tcp - self.ideal_tcp], axis=1
-        )
-        d_tcp = tcp - self.ideal_tcp
-        return Evaluation(
-            mse1=sum_of_squares(d_points) / (N_DIVISIONS * self.length**2),
-            mse2=sum_of_squares(d_tcp),
-            residuals=residuals,
+        return evaluate(
+            arr,
+            self.ideal_points,
+            self.ideal_tcp,
+            self.length,
+            self.n_segments,
+            K=self.space.K,
+            jacobian=jacobian,
         )
 
     def _evaluate(self, x, out, *args, **kwargs) -> None:  # pymoo's hook

@@ -394,3 +394,33 @@ def legacy_grasshopper_points(
     for j in range(1, n_points):
         rot[..., j, :, :] = rot[..., j - 1, :, :] @ steps[..., j - 1, :, :]
     return rot[..., :, 2] * s[:, None]
+
+
+from contirob_gym.kinematics.evaluator import (  # noqa: E402  (needs the names above)
+    JACOBIAN_COST,
+    N_RESIDUALS,
+    Evaluation,
+    division_poses_jacobian,
+    evaluate,
+    sum_of_squares,
+)
+
+__all__ = [
+    "DEFAULT_SEGMENTS",
+    "JACOBIAN_COST",
+    "N_DIVISIONS",
+    "N_RESIDUALS",
+    "Evaluation",
+    "KinematicsResult",
+    "as_coefficients",
+    "chebyshev_basis",
+    "curvature",
+    "division_points",
+    "division_poses",
+    "division_poses_jacobian",
+    "evaluate",
+    "forward_kinematics",
+    "legacy_grasshopper_points",
+    "sum_of_squares",
+    "tcp_vector",
+]

@@ -679,6 +679,266 @@ def _integrate_jacobian(
         lo += 1
 
 
+# --- batched Levenberg-Marquardt on the 27 residuals (contirob_gym.identify) ----------------------
+
+
+@numba.njit(cache=True, fastmath=_FLAGS, inline="always")
+def _lm_residuals(width, n_par, n_div, out_p, out_r, out_dp, out_dt, q, t, w, lo, res, jac):
+    """Residuals ``res (27, width)`` and, when ``jac`` has rows, ``jac (27 n_par, width)`` of the
+    block's stored nodes against targets ``q (B, 8, 3)``, ``t (B, 3)`` with per-point weights
+    ``w (B, 8)`` (``1 / (L sqrt(n_sensed))`` for a sensed point, 0 otherwise)."""
+    for i in range(n_div):
+        node = i + 1
+        for d in range(3):
+            row = 3 * i + d
+            for j in range(width):
+                res[row, j] = (out_p[node, d, j] - q[lo + j, i, d]) * w[lo + j, i]
+    node = n_div
+    for d in range(3):
+        for j in range(width):
+            res[3 * n_div + d, j] = out_r[node, 3 * d + 2, j] - t[lo + j, d]
+    if jac.shape[0] > 0:
+        for i in range(n_div):
+            node = i + 1
+            for d in range(3):
+                row = 3 * i + d
+                for c in range(n_par):
+                    for j in range(width):
+                        jac[row * n_par + c, j] = out_dp[node, 3 * c + d, j] * w[lo + j, i]
+        for d in range(3):
+            row = 3 * n_div + d
+            for c in range(n_par):
+                for j in range(width):
+                    jac[row * n_par + c, j] = out_dt[node, 3 * c + d, j]
+
+
+@numba.njit(cache=True)
+def _cholesky_solve(a, b, n):
+    """Solve ``a x = b`` in place (``b`` becomes ``x``) for a symmetric positive definite ``a``
+    (n x n, overwritten by its Cholesky factor); False if ``a`` is not positive definite."""
+    for i in range(n):
+        for k in range(i + 1):
+            s = a[i, k]
+            for m in range(k):
+                s -= a[i, m] * a[k, m]
+            if i == k:
+                if not s > 0.0:
+                    return False
+                a[i, i] = math.sqrt(s)
+            else:
+                a[i, k] = s / a[k, k]
+    for i in range(n):
+        s = b[i]
+        for m in range(i):
+            s -= a[i, m] * b[m]
+        b[i] = s / a[i, i]
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for m in range(i + 1, n):
+            s -= a[m, i] * b[m]
+        b[i] = s / a[i, i]
+    return True
+
+
+@numba.njit(cache=True, inline="always")
+def _lm_lanes(
+    lo, width, x, q, t, w, length, n_segments, stride, basis, wbasis, max_evals, jac_cost,
+    ftol, xtol, out_f, out_r, out_evals, out_iters, out_conv,
+):  # fmt: skip
+    """Levenberg-Marquardt (Marquardt's diagonal scaling, Nielsen's damping updates reduced to
+    x1/3 on success and x4 on failure) for lanes ``lo .. lo + width - 1`` in lockstep; each lane's
+    arithmetic is its own, so results do not depend on the batch."""
+    n_par = x.shape[1]
+    n_modes = n_par // 2
+    n_div = q.shape[1]
+    n_out = n_segments // stride + 1
+    cx = np.empty((n_modes, width))
+    cy = np.empty((n_modes, width))
+    p_ = np.empty((n_out, 3, width))
+    r_ = np.empty((n_out, 9, width))
+    dp = np.empty((n_out, 3 * n_par, width))
+    dt = np.empty((n_out, 3 * n_par, width))
+    res = np.empty((3 * n_div + 3, width))
+    jac = np.empty(((3 * n_div + 3) * n_par, width))
+    none = np.empty((0, width))
+    xs = np.empty((width, n_par))
+    xt = np.empty((width, n_par))
+    grad = np.empty((width, n_par))
+    hess = np.empty((width, n_par, n_par))
+    a = np.empty((n_par, n_par))
+    step = np.empty(n_par)
+    f = np.empty(width)
+    lam = np.full(width, 1e-3)
+    active = np.ones(width, dtype=np.bool_)
+    need_jac = np.ones(width, dtype=np.bool_)
+    evals = np.zeros(width, dtype=np.int64)
+    iters = np.zeros(width, dtype=np.int64)
+    conv = np.zeros(width, dtype=np.bool_)
+    n_res = 3 * n_div + 3
+    for j in range(width):
+        for c in range(n_par):
+            xs[j, c] = x[lo + j, c]
+    first = True
+    while True:
+        # 1. residuals and Jacobian at the current points of the lanes that need them
+        any_jac = False
+        for j in range(width):
+            if active[j] and need_jac[j]:
+                if evals[j] + jac_cost > max_evals:
+                    active[j] = False
+                else:
+                    any_jac = True
+        if any_jac:
+            for j in range(width):
+                for i in range(n_modes):
+                    cx[i, j] = xs[j, i]
+                    cy[i, j] = xs[j, n_modes + i]
+            _jac_lanes(0, width, cx, cy, length, n_segments, stride, basis, wbasis, p_, r_, dp, dt)
+            _lm_residuals(width, n_par, n_div, p_, r_, dp, dt, q, t, w, lo, res, jac)
+            for j in range(width):
+                if not (active[j] and need_jac[j]):
+                    continue
+                evals[j] += jac_cost
+                need_jac[j] = False
+                s = 0.0
+                for m in range(n_res):
+                    s += res[m, j] * res[m, j]
+                if first:
+                    f[j] = s
+                for c in range(n_par):
+                    g = 0.0
+                    for m in range(n_res):
+                        g += jac[m * n_par + c, j] * res[m, j]
+                    grad[j, c] = g
+                    for e in range(c + 1):
+                        hcc = 0.0
+                        for m in range(n_res):
+                            hcc += jac[m * n_par + c, j] * jac[m * n_par + e, j]
+                        hess[j, c, e] = hcc
+                        hess[j, e, c] = hcc
+        first = False
+        # 2. damped Gauss-Newton step of every active lane
+        any_active = False
+        for j in range(width):
+            if not active[j]:
+                continue
+            if f[j] <= 1e-300 or evals[j] + 1 > max_evals:
+                active[j] = False
+                conv[j] = conv[j] or f[j] <= 1e-300
+                continue
+            dmax = 0.0
+            for c in range(n_par):
+                dmax = max(dmax, hess[j, c, c])
+            solved = False
+            while not solved:
+                for c in range(n_par):
+                    for e in range(n_par):
+                        a[c, e] = hess[j, c, e]
+                    a[c, c] += lam[j] * max(hess[j, c, c], 1e-12 * dmax + 1e-300)
+                    step[c] = -grad[j, c]
+                solved = _cholesky_solve(a, step, n_par)
+                if not solved:
+                    lam[j] *= 4.0
+                    if lam[j] > 1e20:
+                        break
+            if not solved:
+                active[j] = False
+                conv[j] = True  # no descent direction is left: a stationary point
+                continue
+            snorm = 0.0
+            xnorm = 0.0
+            for c in range(n_par):
+                xt[j, c] = xs[j, c] + step[c]
+                snorm += step[c] * step[c]
+                xnorm += xs[j, c] * xs[j, c]
+            if math.sqrt(snorm) <= xtol * (math.sqrt(xnorm) + xtol):
+                active[j] = False
+                conv[j] = True
+                continue
+            any_active = True
+        if not any_active:
+            break
+        # 3. residuals at the trial points (one evaluation each)
+        for j in range(width):
+            src = xt if active[j] else xs
+            for i in range(n_modes):
+                cx[i, j] = src[j, i]
+                cy[i, j] = src[j, n_modes + i]
+        _run_lanes(0, width, cx, cy, length, n_segments, stride, basis, p_, r_)
+        _lm_residuals(width, n_par, n_div, p_, r_, dp, dt, q, t, w, lo, res, none)
+        for j in range(width):
+            if not active[j]:
+                continue
+            evals[j] += 1
+            iters[j] += 1
+            s = 0.0
+            for m in range(n_res):
+                s += res[m, j] * res[m, j]
+            if s < f[j]:
+                reduction = f[j] - s
+                for c in range(n_par):
+                    xs[j, c] = xt[j, c]
+                f[j] = s
+                lam[j] = max(lam[j] / 3.0, 1e-12)
+                need_jac[j] = True
+                if reduction <= ftol * s:
+                    active[j] = False
+                    conv[j] = True
+            else:
+                lam[j] *= 4.0
+                if lam[j] > 1e20:
+                    active[j] = False
+                    conv[j] = True
+    # final residuals at the accepted points (already evaluated: recompute without counting)
+    for j in range(width):
+        for i in range(n_modes):
+            cx[i, j] = xs[j, i]
+            cy[i, j] = xs[j, n_modes + i]
+    _run_lanes(0, width, cx, cy, length, n_segments, stride, basis, p_, r_)
+    _lm_residuals(width, n_par, n_div, p_, r_, dp, dt, q, t, w, lo, res, none)
+    for j in range(width):
+        for c in range(n_par):
+            x[lo + j, c] = xs[j, c]
+        for m in range(n_res):
+            out_r[lo + j, m] = res[m, j]
+        out_f[lo + j] = f[j]
+        out_evals[lo + j] = evals[j]
+        out_iters[lo + j] = iters[j]
+        out_conv[lo + j] = conv[j]
+
+
+@numba.njit(cache=True)
+def _lm_solve(
+    x, q, t, w, length, n_segments, stride, basis, wbasis, max_evals, jac_cost, ftol, xtol,
+    out_f, out_r, out_evals, out_iters, out_conv,
+):  # fmt: skip
+    """Batched Levenberg-Marquardt from the starts ``x (B, 2K)`` (overwritten by the solutions).
+
+    Blocks of :data:`_LANES` shapes, then 4, then 1, as :func:`_integrate`; ``stride =
+    n_segments / 8``, so the stored nodes are the division points.
+    """
+    n_batch = x.shape[0]
+    lo = 0
+    while lo + _LANES <= n_batch:
+        _lm_lanes(
+            lo, _LANES, x, q, t, w, length, n_segments, stride, basis, wbasis, max_evals,
+            jac_cost, ftol, xtol, out_f, out_r, out_evals, out_iters, out_conv,
+        )  # fmt: skip
+        lo += _LANES
+    while lo + 4 <= n_batch:
+        _lm_lanes(
+            lo, 4, x, q, t, w, length, n_segments, stride, basis, wbasis, max_evals,
+            jac_cost, ftol, xtol, out_f, out_r, out_evals, out_iters, out_conv,
+        )  # fmt: skip
+        lo += 4
+    while lo < n_batch:
+        _lm_lanes(
+            lo, 1, x, q, t, w, length, n_segments, stride, basis, wbasis, max_evals,
+            jac_cost, ftol, xtol, out_f, out_r, out_evals, out_iters, out_conv,
+        )  # fmt: skip
+        lo += 1
+
+
 def chebyshev(x: np.ndarray, n_modes: int) -> np.ndarray:
     """``T_0(x) .. T_{n_modes-1}(x)``, shape ``(*x.shape, n_modes)``, by the recurrence
     ``T_0 = 1``, ``T_1 = x``, ``T_{i+1} = 2 x T_i - T_{i-1}`` (float64 ``x``, unchecked)."""

@@ -1,0 +1,244 @@
+"""The one batched evaluator of the objectives: residuals, MSE1, MSE2 and their Jacobian.
+
+For coefficients ``c`` and an ideal shape (division points ``q_i`` at ``s_i = i L / 8`` and the TCP
+vector ``t_ideal``), the stacked residual of the protocol (DESIGN.md sections 2 and 5) is
+
+    r(c) = ( (p(s_i; c) - q_i) / (L sqrt 8), i = 1..8 ;  t(L; c) - t_ideal )      (27,)
+
+so that ``|r|^2 = MSE1 + MSE2``, ``MSE1 = (1/8) sum_i |p(s_i) - q_i|^2 / L^2`` and
+``MSE2 = |t(L) - t_ideal|^2``. :func:`evaluate` returns all of them for a batch, and with
+``jacobian=True`` also ``dr/dc`` from the analytic forward sensitivities of the compiled Magnus
+integrator (:func:`division_poses_jacobian`): the exact derivative of what
+:func:`~contirob_gym.kinematics.forward_kinematics` computes, not a finite difference.
+
+Every module that scores coefficients (metrics, reference optima, the benchmark problem,
+:func:`~contirob_gym.identify`) goes through this module, so the arithmetic is written once: the
+sums run in a fixed order (:func:`sum_of_squares`), so a value never depends on the batch it is
+computed in.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from contirob_gym.kinematics import (
+    DEFAULT_SEGMENTS,
+    N_DIVISIONS,
+    _check_length,
+    _check_positive_int,
+    _kernels,
+    as_coefficients,
+)
+
+#: Length of the residual vector: 8 division points x 3 coordinates, then the 3 TCP components.
+N_RESIDUALS = 3 * N_DIVISIONS + 3
+
+#: Cost of one residual Jacobian in model evaluations (benchmark protocol version 2, DESIGN.md
+#: section 5): the batched ratio (Jacobian time / forward time) that ``contirob bench kinematics``
+#: measures, rounded up, frozen with the protocol version. Finite differences cost ``2K + 1``.
+JACOBIAN_COST = 6
+
+
+def sum_of_squares(d: np.ndarray) -> np.ndarray:
+    """``sum_j d[..., j]**2`` accumulated left to right over the last axis.
+
+    A fixed order of elementwise additions, so a value never depends on the batch it is computed
+    in (``np.einsum`` and ``np.sum`` reductions can differ in the last bit between batch shapes).
+
+    Parameters
+    ----------
+    d : ndarray, shape (..., m)
+
+    Returns
+    -------
+    ndarray, shape (...)
+    """
+    sq = d * d
+    acc = sq[..., 0].copy()
+    for j in range(1, sq.shape[-1]):
+        acc += sq[..., j]
+    return acc
+
+
+def _segments(n: int, n_segments: int) -> tuple[int, int]:
+    """``(per, per * n)``: the grid of :func:`~contirob_gym.kinematics.division_poses`."""
+    per = -(-n_segments // n)
+    return per, per * n
+
+
+def division_poses_jacobian(
+    coeffs: np.typing.ArrayLike,
+    length: float = 1.0,
+    n: int = N_DIVISIONS,
+    n_segments: int = DEFAULT_SEGMENTS,
+    *,
+    K: int | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Division points, tip tangent and their exact derivatives with respect to the coefficients.
+
+    The forward sensitivities of the sixth-order Magnus steps and the SE(3) exponential (see
+    :mod:`contirob_gym.kinematics._kernels`): a perturbation ``dc`` moves the pose by
+    ``dg = hat(zeta) g`` with the spatial twist ``zeta_k = zeta_{k-1} + Ad_{g_{k-1}} J_l(Omega_k)
+    dOmega_k``, so ``dp = zeta_w x p + zeta_v`` and ``dt = zeta_w x t``.
+
+    Parameters
+    ----------
+    coeffs : array_like, shape (..., 2, K) or (..., 2K)
+        Dimensionless Chebyshev coefficients.
+    length : float
+        Backbone length ``L > 0``.
+    n : int
+        Number of division points.
+    n_segments : int
+        Requested integration resolution (rounded up to a multiple of ``n``).
+    K : int, optional
+        Modes per axis, to disambiguate flat input.
+
+    Returns
+    -------
+    points : ndarray, shape (..., n, 3)
+        ``p(s_i)``, bit-identical to :func:`~contirob_gym.kinematics.division_poses`.
+    tcp : ndarray, shape (..., 3)
+        ``t = R(L) e3``, bit-identical to it.
+    d_points : ndarray, shape (..., n, 3, 2K)
+        ``dp(s_i) / dc`` in the flat coefficient order ``(c_x0, .., c_y{K-1})``.
+    d_tcp : ndarray, shape (..., 3, 2K)
+        ``dt / dc``.
+    """
+    c = as_coefficients(coeffs, K)
+    length = _check_length(length)
+    n = _check_positive_int(n, "n")
+    n_segments = _check_positive_int(n_segments, "n_segments")
+    per, total = _segments(n, n_segments)
+    batch_shape = c.shape[:-2]
+    flat = np.ascontiguousarray(c.reshape(-1, 2, c.shape[-1]))
+    p, r, dp, dt = _kernels.integrate_jacobian(flat, length, total, per)
+    n_par = 2 * c.shape[-1]
+    return (
+        p[:, 1:].reshape(*batch_shape, n, 3),
+        r[:, -1, :, 2].reshape(*batch_shape, 3),
+        dp[:, 1:].reshape(*batch_shape, n, 3, n_par),
+        dt[:, -1].reshape(*batch_shape, 3, n_par),
+    )
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Objectives of a batch of coefficient vectors against ideal shapes.
+
+    Attributes
+    ----------
+    mse1, mse2 : ndarray, shape (...)
+        The two objectives of DESIGN.md section 2.
+    residuals : ndarray, shape (..., 27)
+        ``r`` with ``sum(r**2) = MSE1 + MSE2`` (up to rounding).
+    jacobian : ndarray, shape (..., 27, 2K), or None
+        ``dr / dc`` when requested.
+    points : ndarray, shape (..., 8, 3)
+        The model's division points.
+    tcp : ndarray, shape (..., 3)
+        The model's TCP vector.
+    """
+
+    mse1: np.ndarray
+    mse2: np.ndarray
+    residuals: np.ndarray
+    jacobian: np.ndarray | None
+    points: np.ndarray
+    tcp: np.ndarray
+
+    @property
+    def F(self) -> np.ndarray:
+        """Objective matrix ``[MSE1, MSE2]``, shape ``(..., 2)``."""
+        return np.stack([self.mse1, self.mse2], axis=-1)
+
+    @property
+    def fitness(self) -> np.ndarray:
+        """Scalar fitness ``MSE1 + MSE2``, shape ``(...)``."""
+        return self.mse1 + self.mse2
+
+    def __len__(self) -> int:
+        return int(self.mse1.shape[0]) if self.mse1.ndim else 1
+
+
+def _target(x: np.typing.ArrayLike, name: str, tail: tuple[int, ...]) -> np.ndarray:
+    arr = np.asarray(x, dtype=np.float64)
+    if arr.ndim < len(tail) or arr.shape[arr.ndim - len(tail) :] != tail:
+        want = ", ".join(["..."] + [str(t) for t in tail])
+        raise ValueError(f"{name} must have shape ({want}), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got NaN or infinity")
+    return arr
+
+
+def evaluate(
+    coeffs: np.typing.ArrayLike,
+    ideal_points: np.typing.ArrayLike,
+    ideal_tcp: np.typing.ArrayLike,
+    length: float = 1.0,
+    n_segments: int = DEFAULT_SEGMENTS,
+    *,
+    K: int | None = None,
+    jacobian: bool = False,
+) -> Evaluation:
+    """MSE1, MSE2, the 27 residuals and optionally their Jacobian for a batch of coefficients.
+
+    Parameters
+    ----------
+    coeffs : array_like, shape (..., 2, K) or (..., 2K)
+        Model coefficients.
+    ideal_points : array_like, shape (..., 8, 3)
+        Ideal division points (broadcast against the coefficient batch).
+    ideal_tcp : array_like, shape (..., 3)
+        Ideal TCP vectors (broadcast likewise).
+    length : float
+        Backbone length ``L``.
+    n_segments : int
+        Integration resolution of the model.
+    K : int, optional
+        Modes per axis, to disambiguate flat input.
+    jacobian : bool
+        Also return ``dr/dc`` (the analytic Jacobian, about :data:`JACOBIAN_COST` times the cost of
+        the residuals alone).
+
+    Returns
+    -------
+    Evaluation
+        Arrays over the broadcast batch shape.
+    """
+    q = _target(ideal_points, "ideal_points", (N_DIVISIONS, 3))
+    t_ideal = _target(ideal_tcp, "ideal_tcp", (3,))
+    length = _check_length(length)
+    if jacobian:
+        points, tcp, d_points, d_tcp = division_poses_jacobian(
+            coeffs, length, N_DIVISIONS, n_segments, K=K
+        )
+    else:
+        c = as_coefficients(coeffs, K)
+        n_segments = _check_positive_int(n_segments, "n_segments")
+        per, total = _segments(N_DIVISIONS, n_segments)
+        flat = np.ascontiguousarray(c.reshape(-1, 2, c.shape[-1]))
+        p, r = _kernels.integrate(flat, length, total, per)
+        points = p[:, 1:].reshape(*c.shape[:-2], N_DIVISIONS, 3)
+        tcp = r[:, -1, :, 2].reshape(*c.shape[:-2], 3)
+    d = np.broadcast_arrays(points, q)[0] - q
+    d_t = np.broadcast_arrays(tcp, t_ideal)[0] - t_ideal
+    flat_d = d.reshape(*d.shape[:-2], 3 * N_DIVISIONS)
+    scale = 1.0 / (length * np.sqrt(N_DIVISIONS))
+    residuals = np.concatenate([flat_d * scale, d_t], axis=-1)
+    jac = None
+    if jacobian:
+        n_par = d_tcp.shape[-1]
+        dp = np.broadcast_to(d_points, (*d.shape, n_par)).reshape(*d.shape[:-2], -1, n_par)
+        dt = np.broadcast_to(d_tcp, (*d_t.shape, n_par))
+        jac = np.concatenate([dp * scale, dt], axis=-2)
+    return Evaluation(
+        mse1=sum_of_squares(flat_d) / (N_DIVISIONS * length * length),
+        mse2=sum_of_squares(d_t),
+        residuals=residuals,
+        jacobian=jac,
+        points=points,
+        tcp=tcp,
+    )
