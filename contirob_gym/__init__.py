@@ -17,9 +17,11 @@ from contirob_gym.kinematics import (
     legacy_grasshopper_points,
     tcp_vector,
 )
+from contirob_gym.identification import Identification, identify
 from contirob_gym.metrics import fitness, mse1, mse2
 
 __all__ = [
+    "Identification",
     "KinematicsResult",
     "__version__",
     "chebyshev_basis",
@@ -27,6 +29,7 @@ __all__ = [
     "division_points",
     "fitness",
     "forward_kinematics",
+    "identify",
     "legacy_grasshopper_points",
     "mse1",
     "mse2",

@@ -662,21 +662,52 @@ def _integrate_jacobian(
     out_dt[0] = 0.0
     lo = 0
     while lo + _LANES <= n_batch:
-        _jac_lanes(
-            lo, _LANES, cx, cy, length, n_segments, stride, basis, wbasis, out_p, out_r, out_dp,
-            out_dt,
-        )  # fmt: skip
+        _jac_block(
+            lo, cx, cy, length, n_segments, stride, basis, wbasis, out_p, out_r, out_dp, out_dt
+        )
         lo += _LANES
-    while lo + 4 <= n_batch:
-        _jac_lanes(
-            lo, 4, cx, cy, length, n_segments, stride, basis, wbasis, out_p, out_r, out_dp, out_dt
-        )
-        lo += 4
-    while lo < n_batch:
-        _jac_lanes(
-            lo, 1, cx, cy, length, n_segments, stride, basis, wbasis, out_p, out_r, out_dp, out_dt
-        )
-        lo += 1
+    rem = n_batch - lo
+    if rem > 0:
+        # the tail runs as one padded block (copies of its last shape): the same lane code for
+        # every shape, so results do not depend on the batch, and one compiled block function
+        n_modes = cx.shape[0]
+        cxp = np.empty((n_modes, _LANES))
+        cyp = np.empty((n_modes, _LANES))
+        for i in range(n_modes):
+            for j in range(_LANES):
+                src = lo + min(j, rem - 1)
+                cxp[i, j] = cx[i, src]
+                cyp[i, j] = cy[i, src]
+        n_out = out_p.shape[0]
+        pp = np.empty((n_out, 3, _LANES))
+        rp = np.empty((n_out, 9, _LANES))
+        dpp = np.empty((n_out, out_dp.shape[1], _LANES))
+        dtp = np.empty((n_out, out_dt.shape[1], _LANES))
+        _jac_block(0, cxp, cyp, length, n_segments, stride, basis, wbasis, pp, rp, dpp, dtp)
+        for k in range(1, n_out):
+            for j in range(rem):
+                for m in range(3):
+                    out_p[k, m, lo + j] = pp[k, m, j]
+                for m in range(9):
+                    out_r[k, m, lo + j] = rp[k, m, j]
+                for m in range(out_dp.shape[1]):
+                    out_dp[k, m, lo + j] = dpp[k, m, j]
+                    out_dt[k, m, lo + j] = dtp[k, m, j]
+
+
+@numba.njit(cache=True, fastmath=_FLAGS)
+def _jac_block(lo, cx, cy, length, n_segments, stride, basis, wbasis, out_p, out_r, out_dp, out_dt):
+    """:func:`_jac_lanes` on the :data:`_LANES` shapes from column ``lo`` (not inlined: compiled
+    once for every caller)."""
+    _jac_lanes(
+        lo, _LANES, cx, cy, length, n_segments, stride, basis, wbasis, out_p, out_r, out_dp, out_dt
+    )
+
+
+@numba.njit(cache=True, fastmath=_FLAGS)
+def _fwd_block(lo, cx, cy, length, n_segments, stride, basis, out_p, out_r):
+    """:func:`_run_lanes` on the :data:`_LANES` shapes from column ``lo`` (not inlined)."""
+    _run_lanes(lo, _LANES, cx, cy, length, n_segments, stride, basis, out_p, out_r)
 
 
 # --- batched Levenberg-Marquardt on the 27 residuals (contirob_gym.identify) ----------------------
@@ -740,14 +771,15 @@ def _cholesky_solve(a, b, n):
     return True
 
 
-@numba.njit(cache=True, inline="always")
-def _lm_lanes(
-    lo, width, x, q, t, w, length, n_segments, stride, basis, wbasis, max_evals, jac_cost,
+@numba.njit(cache=True)
+def _lm_block(
+    lo, x, q, t, w, length, n_segments, stride, basis, wbasis, max_evals, jac_cost,
     ftol, xtol, out_f, out_r, out_evals, out_iters, out_conv,
 ):  # fmt: skip
     """Levenberg-Marquardt (Marquardt's diagonal scaling, Nielsen's damping updates reduced to
-    x1/3 on success and x4 on failure) for lanes ``lo .. lo + width - 1`` in lockstep; each lane's
-    arithmetic is its own, so results do not depend on the batch."""
+    x1/3 on success and x4 on failure) for the :data:`_LANES` shapes from row ``lo``, in lockstep;
+    each lane's arithmetic is its own, so results do not depend on the batch."""
+    width = _LANES
     n_par = x.shape[1]
     n_modes = n_par // 2
     n_div = q.shape[1]
@@ -793,7 +825,7 @@ def _lm_lanes(
                 for i in range(n_modes):
                     cx[i, j] = xs[j, i]
                     cy[i, j] = xs[j, n_modes + i]
-            _jac_lanes(0, width, cx, cy, length, n_segments, stride, basis, wbasis, p_, r_, dp, dt)
+            _jac_block(0, cx, cy, length, n_segments, stride, basis, wbasis, p_, r_, dp, dt)
             _lm_residuals(width, n_par, n_div, p_, r_, dp, dt, q, t, w, lo, res, jac)
             for j in range(width):
                 if not (active[j] and need_jac[j]):
@@ -864,7 +896,7 @@ def _lm_lanes(
             for i in range(n_modes):
                 cx[i, j] = src[j, i]
                 cy[i, j] = src[j, n_modes + i]
-        _run_lanes(0, width, cx, cy, length, n_segments, stride, basis, p_, r_)
+        _fwd_block(0, cx, cy, length, n_segments, stride, basis, p_, r_)
         _lm_residuals(width, n_par, n_div, p_, r_, dp, dt, q, t, w, lo, res, none)
         for j in range(width):
             if not active[j]:
@@ -894,7 +926,7 @@ def _lm_lanes(
         for i in range(n_modes):
             cx[i, j] = xs[j, i]
             cy[i, j] = xs[j, n_modes + i]
-    _run_lanes(0, width, cx, cy, length, n_segments, stride, basis, p_, r_)
+    _fwd_block(0, cx, cy, length, n_segments, stride, basis, p_, r_)
     _lm_residuals(width, n_par, n_div, p_, r_, dp, dt, q, t, w, lo, res, none)
     for j in range(width):
         for c in range(n_par):
@@ -914,29 +946,40 @@ def _lm_solve(
 ):  # fmt: skip
     """Batched Levenberg-Marquardt from the starts ``x (B, 2K)`` (overwritten by the solutions).
 
-    Blocks of :data:`_LANES` shapes, then 4, then 1, as :func:`_integrate`; ``stride =
-    n_segments / 8``, so the stored nodes are the division points.
+    Blocks of :data:`_LANES` shapes (the tail padded with copies of its last shape);
+    ``stride = n_segments / 8``, so the stored nodes are the division points.
     """
     n_batch = x.shape[0]
     lo = 0
     while lo + _LANES <= n_batch:
-        _lm_lanes(
-            lo, _LANES, x, q, t, w, length, n_segments, stride, basis, wbasis, max_evals,
-            jac_cost, ftol, xtol, out_f, out_r, out_evals, out_iters, out_conv,
+        _lm_block(
+            lo, x, q, t, w, length, n_segments, stride, basis, wbasis, max_evals, jac_cost,
+            ftol, xtol, out_f, out_r, out_evals, out_iters, out_conv,
         )  # fmt: skip
         lo += _LANES
-    while lo + 4 <= n_batch:
-        _lm_lanes(
-            lo, 4, x, q, t, w, length, n_segments, stride, basis, wbasis, max_evals,
-            jac_cost, ftol, xtol, out_f, out_r, out_evals, out_iters, out_conv,
+    rem = n_batch - lo
+    if rem > 0:  # one padded block of copies of the last shape, as in _integrate_jacobian
+        idx = np.empty(_LANES, dtype=np.int64)
+        for j in range(_LANES):
+            idx[j] = lo + min(j, rem - 1)
+        xp = np.ascontiguousarray(x[idx])
+        fp = np.empty(_LANES)
+        rp = np.empty((_LANES, out_r.shape[1]))
+        ep = np.empty(_LANES, dtype=np.int64)
+        ip = np.empty(_LANES, dtype=np.int64)
+        cp = np.empty(_LANES, dtype=np.bool_)
+        _lm_block(
+            0, xp, np.ascontiguousarray(q[idx]), np.ascontiguousarray(t[idx]),
+            np.ascontiguousarray(w[idx]), length, n_segments, stride, basis, wbasis, max_evals,
+            jac_cost, ftol, xtol, fp, rp, ep, ip, cp,
         )  # fmt: skip
-        lo += 4
-    while lo < n_batch:
-        _lm_lanes(
-            lo, 1, x, q, t, w, length, n_segments, stride, basis, wbasis, max_evals,
-            jac_cost, ftol, xtol, out_f, out_r, out_evals, out_iters, out_conv,
-        )  # fmt: skip
-        lo += 1
+        for j in range(rem):
+            x[lo + j] = xp[j]
+            out_f[lo + j] = fp[j]
+            out_r[lo + j] = rp[j]
+            out_evals[lo + j] = ep[j]
+            out_iters[lo + j] = ip[j]
+            out_conv[lo + j] = cp[j]
 
 
 def chebyshev(x: np.ndarray, n_modes: int) -> np.ndarray:

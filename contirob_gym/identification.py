@@ -1,0 +1,306 @@
+"""``contirob_gym.identify``: the Chebyshev coefficients of measured or simulated backbone shapes, batched.
+
+Given ideal division points ``q_i`` (at ``s_i = i L / 8``) and TCP vectors, :func:`identify`
+minimises ``MSE1 + MSE2 = |r(c)|^2`` over the coefficients (DESIGN.md section 2) by
+Levenberg-Marquardt on the 27 residuals ``r = ((p(s_i) - q_i) / (L sqrt 8), t(L) - t_ideal)``
+with the analytic Jacobian of the compiled Magnus integrator
+(:func:`contirob_gym.kinematics.division_poses_jacobian`), from the straight rod (or a given
+guess). The solver is one compiled, batched kernel: blocks of shapes iterate in lockstep, each
+with its own damping, and every shape's result is independent of the batch it is in.
+
+Algorithm (Marquardt, SIAM J. Appl. Math. 11(2), 1963; Nielsen's damping update, IMM-REP-1999-05,
+reduced to fixed factors):
+
+- at ``c``: ``r``, ``J = dr/dc`` (charged :data:`~contirob_gym.kinematics.JACOBIAN_COST`
+  evaluations), ``H = J^T J``, ``g = J^T r``;
+- step ``(H + lambda diag(H)) d = -g`` by Cholesky; the trial ``c + d`` costs one evaluation;
+- accepted if it lowers the fitness (``lambda /= 3``), else ``lambda *= 4`` and a new step;
+- stop when the fitness falls by at most ``ftol`` relative, the step is below ``xtol``
+  relative, no damping gives a descent step, or the evaluation budget is spent.
+
+**Fallback.** A shape that has not converged when its first run stops (budget spent, or a non-
+finite value) is restarted from a small deterministic set of starts, :data:`FALLBACK_STARTS`
+(first-mode bends of +-pi/2 and +-pi about either axis), sharing the remaining budget; the best
+result wins and all evaluations are counted.
+
+**Partial sensing.** ``mask`` selects the sensed division points. The residual then covers the
+``m`` sensed points with weight ``1 / (L sqrt m)`` (so ``MSE1`` is the mean over the sensed points)
+plus the TCP vector; unsensed points are ignored and may be NaN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from contirob_gym.kinematics import (
+    DEFAULT_SEGMENTS,
+    JACOBIAN_COST,
+    N_DIVISIONS,
+    _check_length,
+    _check_positive_int,
+    _kernels,
+    as_coefficients,
+    evaluate,
+    sum_of_squares,
+)
+
+#: Default evaluation budget per shape (forward evaluations plus ``JACOBIAN_COST`` per Jacobian).
+DEFAULT_BUDGET = 1000
+#: Fallback starts ``(c_x0, c_y0)``, radians: bends of the whole backbone about x or y.
+FALLBACK_STARTS = (
+    (np.pi / 2, 0.0),
+    (-np.pi / 2, 0.0),
+    (0.0, np.pi / 2),
+    (0.0, -np.pi / 2),
+    (np.pi, 0.0),
+    (-np.pi, 0.0),
+    (0.0, np.pi),
+    (0.0, -np.pi),
+)
+
+
+@dataclass(frozen=True)
+class Identification:
+    """Result of :func:`identify` for a batch of shapes (leading shape ``...``).
+
+    Attributes
+    ----------
+    coeffs : ndarray, shape (..., 2, K)
+        Identified coefficients.
+    mse1, mse2, fitness : ndarray, shape (...)
+        The objectives at ``coeffs`` (``MSE1`` over the sensed points when a mask was given).
+    evaluations : ndarray of int, shape (...)
+        Model evaluations used: one per forward evaluation, ``JACOBIAN_COST`` per Jacobian.
+    iterations : ndarray of int, shape (...)
+        Accepted-or-rejected LM steps over all starts.
+    converged : ndarray of bool, shape (...)
+        Whether a stopping test other than the budget ended the best start.
+    starts : ndarray of int, shape (...)
+        Starts run (1, or ``1 + len(FALLBACK_STARTS)`` after the fallback).
+    """
+
+    coeffs: np.ndarray
+    mse1: np.ndarray
+    mse2: np.ndarray
+    fitness: np.ndarray
+    evaluations: np.ndarray
+    iterations: np.ndarray
+    converged: np.ndarray
+    starts: np.ndarray
+
+
+def _mask(mask, batch_shape: tuple[int, ...]) -> np.ndarray:
+    if mask is None:
+        return np.ones((*batch_shape, N_DIVISIONS), dtype=bool)
+    arr = np.asarray(mask)
+    if arr.dtype != np.bool_:
+        raise ValueError(
+            f"mask must be a boolean array of shape (..., {N_DIVISIONS}), got {arr.dtype}"
+        )
+    if arr.ndim < 1 or arr.shape[-1] != N_DIVISIONS:
+        raise ValueError(f"mask must have shape (..., {N_DIVISIONS}), got {arr.shape}")
+    try:
+        arr = np.broadcast_to(arr, (*batch_shape, N_DIVISIONS))
+    except ValueError:
+        raise ValueError(
+            f"mask of shape {arr.shape} does not broadcast to the batch {batch_shape}"
+        ) from None
+    if not arr.any(axis=-1).all():
+        raise ValueError("mask must select at least one division point of every shape")
+    return arr
+
+
+def _run(x, q, t, w, length, total, per, budget, ftol, xtol):
+    n = x.shape[0]
+    out_f = np.empty(n)
+    out_r = np.empty((n, 3 * N_DIVISIONS + 3))
+    out_e = np.empty(n, dtype=np.int64)
+    out_i = np.empty(n, dtype=np.int64)
+    out_c = np.empty(n, dtype=np.bool_)
+    K = x.shape[1] // 2
+    _kernels._lm_solve(
+        x, q, t, w, length, total, per, _kernels.gauss_basis(total, K),
+        _kernels.magnus_basis(total, K), int(budget), int(JACOBIAN_COST), float(ftol),
+        float(xtol), out_f, out_r, out_e, out_i, out_c,
+    )  # fmt: skip
+    return out_f, out_e, out_i, out_c
+
+
+def identify(
+    ideal_points,
+    ideal_tcp: np.typing.ArrayLike | None = None,
+    *,
+    K: int = 3,
+    length: float | None = None,
+    initial: np.typing.ArrayLike | None = None,
+    budget: int = DEFAULT_BUDGET,
+    mask: np.typing.ArrayLike | None = None,
+    fallback: bool = True,
+    ftol: float = 1e-15,
+    xtol: float = 1e-12,
+    n_segments: int = DEFAULT_SEGMENTS,
+) -> Identification:
+    """Identify the Chebyshev coefficients of a batch of backbone shapes.
+
+    Parameters
+    ----------
+    ideal_points : array_like, shape (..., 8, 3), or ShapeSet
+        Ideal division points ``p(s_i)``, ``s_i = i L / 8``, ``i = 1..8`` (the base excluded). A
+        :class:`~contirob_gym.datasets.ShapeSet` supplies points, TCP vectors and length.
+    ideal_tcp : array_like, shape (..., 3)
+        Ideal unit tip tangents (required unless a ShapeSet is given).
+    K : int
+        Chebyshev modes per axis of the model.
+    length : float, optional
+        Backbone length ``L > 0`` (default 1, or the ShapeSet's).
+    initial : array_like, shape (..., 2, K) or (..., 2K), optional
+        Start of the fit (broadcast over the batch); default the straight rod ``c = 0``.
+    budget : int
+        Evaluations per shape, all starts together (a Jacobian costs ``JACOBIAN_COST``).
+    mask : array_like of bool, shape (..., 8), optional
+        Sensed division points (see the module docstring); default all eight.
+    fallback : bool
+        Restart non-converged shapes from :data:`FALLBACK_STARTS`.
+    ftol, xtol : float
+        Relative fitness-reduction and step tolerances.
+    n_segments : int
+        Integration resolution of the model.
+
+    Returns
+    -------
+    Identification
+
+    Raises
+    ------
+    ValueError
+        Wrong shapes, NaN or infinite sensed inputs, ``length <= 0``, a bad mask, budget or K.
+
+    Examples
+    --------
+    >>> import numpy as np, contirob_gym as cg
+    >>> c = np.array([[0.8, -0.1, 0.02], [0.3, 0.05, 0.0]])
+    >>> p, t = cg.kinematics.division_poses(c, 0.2)
+    >>> res = cg.identify(p, t, K=3, length=0.2)
+    >>> bool(np.allclose(res.coeffs, c, atol=1e-9)), bool(res.fitness < 1e-20)
+    (True, True)
+    """
+    from contirob_gym.datasets import ShapeSet
+
+    if isinstance(ideal_points, ShapeSet):
+        shapes = ideal_points
+        if ideal_tcp is not None:
+            raise ValueError("ideal_tcp must be None when ideal_points is a ShapeSet")
+        if length is not None and float(length) != float(shapes.length):
+            raise ValueError(f"length={length!r} disagrees with the ShapeSet's {shapes.length}")
+        ideal_points, ideal_tcp, length = shapes.division_points, shapes.tcp, shapes.length
+    if ideal_tcp is None:
+        raise ValueError("ideal_tcp is required (shape (..., 3)) unless a ShapeSet is given")
+    K = _check_positive_int(K, "K")
+    length = _check_length(1.0 if length is None else length)
+    n_segments = _check_positive_int(n_segments, "n_segments")
+    if isinstance(budget, bool) or not isinstance(budget, int | np.integer):
+        raise ValueError(f"budget must be an integer, got {budget!r}")
+    if budget < JACOBIAN_COST + 1:
+        raise ValueError(f"budget must be >= {JACOBIAN_COST + 1} (one LM step), got {budget}")
+    for name, tol in (("ftol", ftol), ("xtol", xtol)):
+        if not (np.isfinite(tol) and tol >= 0.0):
+            raise ValueError(f"{name} must be a finite number >= 0, got {tol!r}")
+    q = np.asarray(ideal_points, dtype=np.float64)
+    t = np.asarray(ideal_tcp, dtype=np.float64)
+    if q.ndim < 2 or q.shape[-2:] != (N_DIVISIONS, 3):
+        raise ValueError(f"ideal_points must have shape (..., {N_DIVISIONS}, 3), got {q.shape}")
+    if t.ndim < 1 or t.shape[-1] != 3:
+        raise ValueError(f"ideal_tcp must have shape (..., 3), got {t.shape}")
+    try:
+        batch_shape = np.broadcast_shapes(q.shape[:-2], t.shape[:-1])
+    except ValueError:
+        raise ValueError(
+            f"ideal_points {q.shape} and ideal_tcp {t.shape} have incompatible batch shapes"
+        ) from None
+    if initial is not None:
+        c0 = as_coefficients(initial, K)
+        try:
+            batch_shape = np.broadcast_shapes(batch_shape, c0.shape[:-2])
+        except ValueError:
+            raise ValueError(f"initial {c0.shape} does not broadcast to the batch") from None
+    m = _mask(mask, batch_shape)
+    q = np.broadcast_to(q, (*batch_shape, N_DIVISIONS, 3))
+    t = np.broadcast_to(t, (*batch_shape, 3))
+    if not np.all(np.isfinite(t)):
+        raise ValueError("ideal_tcp must be finite, got NaN or infinity")
+    if not np.all(np.isfinite(q[m])):
+        raise ValueError("ideal_points must be finite at the sensed points, got NaN or infinity")
+    n = int(np.prod(batch_shape, dtype=np.int64))
+    qf = np.ascontiguousarray(np.where(m[..., None], q, 0.0).reshape(n, N_DIVISIONS, 3))
+    tf = np.ascontiguousarray(t.reshape(n, 3))
+    mf = m.reshape(n, N_DIVISIONS)
+    w = np.ascontiguousarray(
+        np.where(mf, 1.0 / (length * np.sqrt(mf.sum(axis=1, keepdims=True))), 0.0)
+    )
+    x = np.zeros((n, 2 * K))
+    if initial is not None:
+        x[:] = np.broadcast_to(c0, (*batch_shape, 2, K)).reshape(n, 2 * K)
+    per = -(-n_segments // N_DIVISIONS)
+    total = per * N_DIVISIONS
+    f, evals, iters, conv = _run(x, qf, tf, w, length, total, per, budget, ftol, xtol)
+    starts = np.ones(n, dtype=np.int64)
+    redo = np.flatnonzero(~conv | ~np.isfinite(f))
+    if fallback and redo.size:
+        n_s = len(FALLBACK_STARTS)
+        share = (budget - evals[redo]) // n_s
+        ok = share >= JACOBIAN_COST + 1
+        redo, share = redo[ok], share[ok]
+        if redo.size:
+            xs = np.zeros((redo.size, n_s, 2 * K))
+            for j, (bx, by) in enumerate(FALLBACK_STARTS):
+                xs[:, j, 0] = bx
+                xs[:, j, K] = by
+            xs = xs.reshape(-1, 2 * K)
+            rep = np.repeat(redo, n_s)
+            # one kernel call per distinct share keeps every start's budget exact
+            fs = np.empty(rep.size)
+            es = np.empty(rep.size, dtype=np.int64)
+            its = np.empty(rep.size, dtype=np.int64)
+            cs = np.empty(rep.size, dtype=np.bool_)
+            shares = np.repeat(share, n_s)
+            for b in np.unique(shares):
+                sel = np.flatnonzero(shares == b)
+                sub = np.ascontiguousarray(xs[sel])
+                r = rep[sel]
+                fs[sel], es[sel], its[sel], cs[sel] = _run(
+                    sub, qf[r], tf[r], w[r], length, total, per, int(b), ftol, xtol
+                )
+                xs[sel] = sub
+            fs = np.where(np.isfinite(fs), fs, np.inf).reshape(redo.size, n_s)
+            best = np.argmin(fs, axis=1)
+            rows = np.arange(redo.size)
+            better = fs[rows, best] < np.where(np.isfinite(f[redo]), f[redo], np.inf)
+            xs = xs.reshape(redo.size, n_s, 2 * K)
+            evals[redo] += es.reshape(redo.size, n_s).sum(axis=1)
+            iters[redo] += its.reshape(redo.size, n_s).sum(axis=1)
+            starts[redo] += n_s
+            tgt = redo[better]
+            x[tgt] = xs[rows[better], best[better]]
+            conv[tgt] = cs.reshape(redo.size, n_s)[rows[better], best[better]]
+    coeffs = x.reshape(*batch_shape, 2, K)
+    q0 = np.where(m[..., None], q, 0.0)
+    ev = evaluate(coeffs, q0, t, length, n_segments, K=K)
+    if mask is None:
+        mse1 = ev.mse1
+    else:
+        d = (ev.points - q0) * m[..., None]
+        mse1 = sum_of_squares(d.reshape(*batch_shape, 3 * N_DIVISIONS)) / (
+            m.sum(axis=-1) * length * length
+        )
+    return Identification(
+        coeffs=coeffs,
+        mse1=mse1,
+        mse2=ev.mse2,
+        fitness=mse1 + ev.mse2,
+        evaluations=evals.reshape(batch_shape),
+        iterations=iters.reshape(batch_shape),
+        converged=conv.reshape(batch_shape),
+        starts=starts.reshape(batch_shape),
+    )
