@@ -8,6 +8,7 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
+from contirob_gym.identification import Identification, identify
 from contirob_gym.kinematics import (
     KinematicsResult,
     chebyshev_basis,
@@ -17,7 +18,6 @@ from contirob_gym.kinematics import (
     legacy_grasshopper_points,
     tcp_vector,
 )
-from contirob_gym.identification import Identification, identify
 from contirob_gym.metrics import fitness, mse1, mse2
 
 __all__ = [

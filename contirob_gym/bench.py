@@ -7,9 +7,18 @@ Prints, on one core of this machine:
   32x the segments, itself checked against an adaptive Dormand-Prince integration in the tests),
   over random K = 3 coefficient vectors with all ``|c| <= 2 pi`` and the corners of that box;
 - the speed ratio against a pure-Python port of the source paper's Grasshopper script
-  (:func:`paper_script_port`, 101 points), timed in the same process.
+  (:func:`paper_script_port`, 101 points), timed in the same process;
+- Jacobian throughput at K = 3 and K = 5 (:func:`jacobian_figures`): Jacobians per second of the
+  full 27-residual Jacobian by ``evaluate(..., jacobian=True)`` and by the kernel-level
+  ``division_poses_jacobian``, and the ratios Jacobian time / forward time (``evaluate`` without
+  the Jacobian; ``division_poses``) on the same batch, best of ``--repeat`` interleaved timings,
+  rounded up beside the frozen ``JACOBIAN_COST``, against forward finite differences (2K + 1
+  forward evaluations, timed as one stacked ``evaluate`` call);
+- the torch twin's batched ``division_poses`` in float64 and float32 on one thread beside the
+  numba kernel, and where its time goes (:func:`torch_figures`).
 
-Targets (issue 2): >= 200,000 shapes/s in batches, <= 20 us for one shape, >= 500x the port.
+Targets (issue 2): >= 200,000 shapes/s in batches, <= 20 us for one shape, >= 500x the port;
+Jacobian <= 3x forward.
 """
 
 from __future__ import annotations
@@ -21,7 +30,17 @@ import timeit
 
 import numpy as np
 
-from contirob_gym.kinematics import DEFAULT_SEGMENTS, forward_kinematics
+from contirob_gym.kinematics import (
+    DEFAULT_SEGMENTS,
+    JACOBIAN_COST,
+    division_poses,
+    division_poses_jacobian,
+    evaluate,
+    forward_kinematics,
+)
+
+#: Target of the Jacobian: at most this many forward evaluations' time.
+JACOBIAN_TARGET = 3.0
 
 
 def paper_script_port(coeffs: list[float], length: float = 1.0, n_points: int = 101) -> list:
@@ -89,6 +108,113 @@ def accuracy(coeffs: np.ndarray, n_segments: int = DEFAULT_SEGMENTS) -> tuple[fl
     return float(p_err), float(r_err)
 
 
+def _interleaved_best(fns: dict, number: int, repeat: int) -> dict[str, float]:
+    """Best seconds per call of each function, the functions timed in turn within each repeat."""
+    best = dict.fromkeys(fns, math.inf)
+    for _ in range(repeat):
+        for name, fn in fns.items():
+            best[name] = min(best[name], timeit.timeit(fn, number=number) / number)
+    return best
+
+
+def finite_difference_jacobian(
+    coeffs: np.ndarray, ideal_points: np.ndarray, ideal_tcp: np.ndarray, step: float = 1e-7
+) -> np.ndarray:
+    """Forward-difference ``dr/dc`` of a batch: one stacked ``evaluate`` of ``2K + 1`` batches.
+
+    Parameters
+    ----------
+    coeffs : ndarray, shape (B, 2, K)
+    ideal_points : ndarray, shape (B, 8, 3)
+    ideal_tcp : ndarray, shape (B, 3)
+    step : float
+        Absolute coefficient step.
+
+    Returns
+    -------
+    ndarray, shape (B, 27, 2K)
+    """
+    batch, _, k = coeffs.shape
+    flat = coeffs.reshape(batch, 2 * k)
+    stacked = np.concatenate([flat[None], flat[None] + step * np.eye(2 * k)[:, None, :]])
+    r = evaluate(stacked, ideal_points, ideal_tcp, K=k).residuals  # (2K + 1, B, 27)
+    return ((r[1:] - r[0]) / step).transpose(1, 2, 0)
+
+
+def jacobian_figures(batch: int, K: int, repeat: int, rng: np.random.Generator) -> dict:
+    """Times of the Jacobian against the forward evaluation on one batch, in one process.
+
+    Random coefficients with all ``|c| <= 2 pi`` against the division points and TCP vectors of
+    other random coefficients. Five functions are timed in turn within each of ``repeat`` rounds
+    (so slow drifts of the machine hit all alike) and the best round of each is kept: ``evaluate``
+    without and with ``jacobian=True``, ``division_poses``, ``division_poses_jacobian`` and the
+    forward-difference Jacobian (:func:`finite_difference_jacobian`).
+
+    Returns
+    -------
+    dict
+        Seconds per call (``fwd``, ``jac``, ``kfwd``, ``kjac``, ``fd``), the ratios ``ratio``
+        (``jac / fwd``), ``kratio`` (``kjac / kfwd``) and ``fd_ratio`` (``fd / fwd``), and
+        ``fd_error``, the largest ``|J_fd - J|``.
+    """
+    c = rng.uniform(-2 * np.pi, 2 * np.pi, (batch, 2, K))
+    q, t = division_poses(rng.uniform(-2 * np.pi, 2 * np.pi, (batch, 2, K)))
+    fns = {
+        "fwd": lambda: evaluate(c, q, t),
+        "jac": lambda: evaluate(c, q, t, jacobian=True),
+        "kfwd": lambda: division_poses(c),
+        "kjac": lambda: division_poses_jacobian(c),
+        "fd": lambda: finite_difference_jacobian(c, q, t),
+    }
+    for fn in fns.values():  # compile / load the cached kernels
+        fn()
+    out = _interleaved_best(fns, number=5, repeat=repeat)
+    exact = evaluate(c, q, t, jacobian=True).jacobian
+    out["fd_error"] = float(np.abs(finite_difference_jacobian(c, q, t) - exact).max())
+    out["ratio"] = out["jac"] / out["fwd"]
+    out["kratio"] = out["kjac"] / out["kfwd"]
+    out["fd_ratio"] = out["fd"] / out["fwd"]
+    return out
+
+
+def torch_figures(batch: int, repeat: int) -> dict | None:
+    """Shapes/s of the torch twin's ``division_poses`` (one thread) and its time split.
+
+    Returns ``None`` when torch is not installed. ``exp_share`` is the share of a float64 call
+    spent forming the segment exponentials (the rest composes them along the backbone).
+    """
+    try:
+        import torch
+
+        from contirob_gym.kinematics import torch as tk
+    except ImportError:  # pragma: no cover - torch is a dependency
+        return None
+    out = {
+        "float64": tk.shapes_per_second(batch, torch.float64, repeat),
+        "float32": tk.shapes_per_second(batch, torch.float32, repeat),
+    }
+    c = (torch.rand((batch, 2, 3), generator=torch.Generator().manual_seed(0)) * 2 - 1) * (
+        2 * math.pi
+    )
+    c = c.to(torch.float64)
+    n = -(-DEFAULT_SEGMENTS // 8) * 8
+    previous = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        with torch.no_grad():
+            fns = {
+                "all": lambda: tk.division_poses(c),
+                "exp": lambda: tk._segment_exponentials(c, 1.0, n),
+            }
+            for fn in fns.values():
+                fn()
+            best = _interleaved_best(fns, number=3, repeat=repeat)
+    finally:
+        torch.set_num_threads(previous)
+    out["exp_share"] = min(1.0, best["exp"] / best["all"])
+    return out
+
+
 def _pin_one_core() -> str:
     try:
         cpu = min(os.sched_getaffinity(0))
@@ -149,4 +275,51 @@ def kinematics_main(argv: list[str] | None = None, prog: str = "contirob bench k
         f"  accuracy (256 shapes, |c| <= 2 pi, vs 32x finer): position {p_err:.2e} L, "
         f"rotation {r_err:.2e}   (target <= 1e-7: {verdict(max(p_err, r_err) <= 1e-7)})"
     )
+
+    jac_rng = np.random.default_rng(np.random.SeedSequence([args.seed, 1]))
+    print(
+        f"  Jacobian of the 27 residuals (batch {args.batch}, best of {args.repeat}, "
+        f"interleaved; frozen JACOBIAN_COST = {JACOBIAN_COST}):"
+    )
+    kernel_rate = None
+    for K in (3, 5):
+        j = jacobian_figures(args.batch, K, args.repeat, jac_rng)
+        if K == 3:
+            kernel_rate = args.batch / j["kfwd"]
+        cost = math.ceil(j["ratio"])
+        same = "=" if cost == JACOBIAN_COST else "!="
+        print(
+            f"    K={K}  evaluate(jacobian=True) {args.batch / j['jac']:12,.0f} Jacobians/s   "
+            f"{j['ratio']:5.2f} x evaluate ({args.batch / j['fwd']:,.0f}/s), ceil {cost} "
+            f"{same} JACOBIAN_COST {JACOBIAN_COST}   (target Jacobian <= 3x forward: "
+            f"{verdict(j['ratio'] <= JACOBIAN_TARGET)})"
+        )
+        print(
+            f"         division_poses_jacobian {args.batch / j['kjac']:12,.0f} Jacobians/s   "
+            f"{j['kratio']:5.2f} x division_poses ({args.batch / j['kfwd']:,.0f}/s), ceil "
+            f"{math.ceil(j['kratio'])}   (target Jacobian <= 3x forward: "
+            f"{verdict(j['kratio'] <= JACOBIAN_TARGET)})"
+        )
+        print(
+            f"         finite differences      {args.batch / j['fd']:12,.0f} Jacobians/s   "
+            f"{j['fd_ratio']:5.2f} x evaluate (2K+1 = {2 * K + 1} forward evaluations; "
+            f"analytic {j['fd'] / j['jac']:.2f}x as fast, max |J_fd - J| {j['fd_error']:.1e})"
+        )
+
+    tf = torch_figures(args.batch, args.repeat)
+    if tf is None:  # pragma: no cover - torch is a dependency
+        print("  torch backend: not installed")
+    else:
+        print(
+            f"  torch backend (division_poses, K=3, batch {args.batch}, 1 thread): float64 "
+            f"{tf['float64']:,.0f} shapes/s, float32 {tf['float32']:,.0f} shapes/s; numba kernel "
+            f"{kernel_rate:,.0f} shapes/s ({kernel_rate / tf['float64']:.0f}x / "
+            f"{kernel_rate / tf['float32']:.0f}x torch)"
+        )
+        print(
+            f"    where the time goes: {100 * tf['exp_share']:.0f} % segment exponentials "
+            f"(~160 elementwise kernels on (48 x batch) operands), "
+            f"{100 * (1 - tf['exp_share']):.0f} % sequential composition; memory-bound "
+            f"(temporaries exceed L2, so float32 ~2x float64), numba keeps 16 shapes in registers"
+        )
     return 0

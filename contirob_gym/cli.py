@@ -17,6 +17,10 @@ COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
         "contirob_gym.bench:kinematics_main",
         "Shapes per second and accuracy of forward kinematics vs. the paper-script port.",
     ),
+    ("bench", "identify"): (
+        "contirob_gym.identify_bench:main",
+        "Quality and speed of contirob_gym.identify on the v0 test shapes (batched, one by one).",
+    ),
     ("bench", "physics"): (
         "contirob_gym.physics.bench:main",
         "Cosserat statics solves per second (cold and warm-started) and dataset build time.",

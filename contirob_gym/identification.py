@@ -1,4 +1,4 @@
-"""``contirob_gym.identify``: the Chebyshev coefficients of measured or simulated backbone shapes, batched.
+"""``contirob_gym.identify``: the Chebyshev coefficients of backbone shapes, batched.
 
 Given ideal division points ``q_i`` (at ``s_i = i L / 8``) and TCP vectors, :func:`identify`
 minimises ``MSE1 + MSE2 = |r(c)|^2`` over the coefficients (DESIGN.md section 2) by

@@ -234,7 +234,10 @@ def test_shipped_benchmark_configs_load(name):
     if name == "paper":
         assert config.targets == "all" and config.repeats == 5 and config.split == "test"
         in_paper = {m.method for m in config.methods}
-        assert {n for n in REGISTRY if not n.startswith("test-")} == in_paper
+        # the published v0 leaderboard (protocol v1) predates the gradient class of protocol v2
+        later = {n for n, info in REGISTRY.items() if info.cls.information == "gradient"}
+        assert later == {"gauss-newton", "adam", "lbfgs"}
+        assert {n for n in REGISTRY if not n.startswith("test-")} - later == in_paper
 
 
 # --- store, resume, failures, executors ----------------------------------------------------------

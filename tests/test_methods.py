@@ -11,6 +11,7 @@ import yaml
 from contirob_gym.benchmark import ShapeFitProblem, get_method, load_method_config, run_trial
 from contirob_gym.benchmark.protocol import REGISTRY
 from contirob_gym.benchmark.runner import TrialSpec, trial_seed
+from contirob_gym.kinematics import JACOBIAN_COST
 from contirob_gym.tasks import get_task
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -45,7 +46,9 @@ def test_method_runs_within_budget_deterministically(name):
     spec = spec_for(name)
     a, b = run_trial(spec), run_trial(spec)
     assert a.status == "ok", a.error
-    if get_method(name).budgeted:
+    if get_method(name).information == "gradient":  # a Jacobian that does not fit is cut
+        assert spec.budget - JACOBIAN_COST < a.evaluations <= spec.budget
+    elif get_method(name).budgeted:
         assert a.evaluations == spec.budget  # every budgeted method uses exactly its budget
     else:
         assert a.evaluations > 0 and spec.budget is None
@@ -57,7 +60,10 @@ def test_method_runs_within_budget_deterministically(name):
     assert a.curve[-1][1] == a.fitness and a.curve[-1][0] <= a.evaluations
     if get_method(name).budgeted:  # (least squares' first start is the straight rod)
         other = run_trial(spec_for(name, repeat=1))
-        assert other.coeffs != a.coeffs  # the repeat changes the seed
+        if get_method(name).cls.deterministic:
+            assert other.coeffs == a.coeffs  # declared seed-independent, and it is
+        else:
+            assert other.coeffs != a.coeffs  # the repeat changes the seed
 
 
 @pytest.mark.parametrize("name", [n for n in BLACK_BOX if get_method(n).budgeted])

@@ -16,4 +16,7 @@ methods:
   - nelder-mead
   - differential-evolution
   - least-squares
+  - gauss-newton
+  - adam
+  - lbfgs
   - ppo   # trained by: contirob train ppo configs/methods/ppo.yaml

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from contirob_gym.benchmark.problem import Evaluation, ShapeFitProblem
+from contirob_gym.kinematics import JACOBIAN_COST
 
 
 class BudgetExceeded(RuntimeError):
@@ -69,18 +70,20 @@ class CountedProblem:
         """True once the budget is spent."""
         return self.budget is not None and self.used >= self.budget
 
-    def evaluate(self, X: np.ndarray) -> Evaluation:
-        """Evaluate a batch ``X (n, 2K)``, counting ``n`` evaluations.
+    def evaluate(self, X: np.ndarray, *, jacobian: bool = False) -> Evaluation:
+        """Evaluate a batch ``X (n, 2K)``, counting ``n`` evaluations, or ``n * JACOBIAN_COST``
+        with ``jacobian=True`` (the evaluation then carries the residual Jacobian).
 
         Raises
         ------
         BudgetExceeded
-            If ``n`` exceeds the remaining budget (nothing is evaluated then).
+            If the charge exceeds the remaining budget (nothing is evaluated then).
         """
         X = self.problem.space.check(X)
-        self._reserve(X.shape[0])
-        ev = self.problem.evaluate_batch(X)
-        self._observe(X, ev.mse1, ev.mse2)
+        cost = JACOBIAN_COST if jacobian else 1
+        self._reserve(X.shape[0] * cost)
+        ev = self.problem.evaluate_batch(X, jacobian=jacobian)
+        self._observe(X, ev.mse1, ev.mse2, cost)
         return ev
 
     def record(self, X: np.ndarray, mse1: np.ndarray, mse2: np.ndarray) -> None:
@@ -97,15 +100,18 @@ class CountedProblem:
                 f"{n} evaluations requested with {self.budget - self.used} of {self.budget} left"
             )
 
-    def _observe(self, X: np.ndarray, m1: np.ndarray, m2: np.ndarray) -> None:
+    def _observe(self, X: np.ndarray, m1: np.ndarray, m2: np.ndarray, cost: int = 1) -> None:
+        """Record a batch whose rows cost ``cost`` evaluations each (a row's value counts as
+        reached once all of its charge is spent)."""
         fit = m1 + m2
         for i in range(X.shape[0]):
             if fit[i] < self.best_fitness:
                 self.best_fitness = float(fit[i])
                 self.best_x = X[i].copy()
                 self.best_mse = (float(m1[i]), float(m2[i]))
-                self.curve.append((self.used + i + 1, float(fit[i]), float(m1[i]), float(m2[i])))
-        self.used += X.shape[0]
+                at = self.used + (i + 1) * cost
+                self.curve.append((at, float(fit[i]), float(m1[i]), float(m2[i])))
+        self.used += X.shape[0] * cost
 
     def add_generation(self, X: np.ndarray, F: np.ndarray) -> None:
         """Record the current generation's population ``X (m, 2K)``, ``F (m, 2)``."""

@@ -4,10 +4,14 @@ The runner (:mod:`contirob_gym.benchmark.runner`) owns the loop::
 
     opt = MethodClass(space, budget, seed, settings)
     while budget left:
-        X = opt.ask()              # (n, 2K) candidates inside space, or None when finished
+        X = opt.ask()              # (n, 2K) candidates inside space, a Query, or None when done
         ev = counted.evaluate(X)   # the only evaluation path; counts, times, records
         opt.tell(X, ev)
         opt.population()           # (X, F) of the current generation, for population methods
+
+A method of information class ``gradient`` may ask with ``Query(X, jacobian=True)``; the
+evaluation then carries the residual Jacobian, and each row is charged
+:data:`~contirob_gym.kinematics.JACOBIAN_COST` evaluations (DESIGN.md section 5).
 
 so a method never holds the problem and cannot evaluate past its budget or around the counter
 (COCO's suite / observer / solver split, pymoo's ask-and-tell interface). Methods register under a
@@ -25,10 +29,31 @@ import numpy as np
 
 from contirob_gym.benchmark.problem import Evaluation, SearchSpace
 
+#: What a method sees of an evaluation (DESIGN.md section 5): the fitness, the two objectives, the
+#: 27-vector residual, or the residual and its Jacobian.
+INFORMATION_CLASSES = ("scalar", "objectives", "residual", "gradient")
+
 
 @dataclasses.dataclass(frozen=True)
 class NoSettings:
     """A method without settings."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Query:
+    """A batch of candidates to evaluate, optionally with the residual Jacobian.
+
+    Attributes
+    ----------
+    X : ndarray, shape (n, 2K)
+        Candidates inside the search space.
+    jacobian : bool
+        Ask for ``dr/dc`` as well (information class ``gradient`` only); each row then costs
+        :data:`~contirob_gym.kinematics.JACOBIAN_COST` evaluations.
+    """
+
+    X: np.ndarray
+    jacobian: bool = False
 
 
 class Optimizer(ABC):
@@ -53,6 +78,12 @@ class Optimizer(ABC):
     Settings: ClassVar[type] = NoSettings
     #: False for reference methods run without a budget limit (reported, not ranked).
     budgeted: ClassVar[bool] = True
+    #: The method's information class, one of :data:`INFORMATION_CLASSES`; only ``gradient``
+    #: methods may ask for Jacobians.
+    information: ClassVar[str] = "objectives"
+    #: True when the result does not depend on the seed: the runner then runs one repeat per
+    #: target instead of copies (DESIGN.md section 5).
+    deterministic: ClassVar[bool] = False
     #: "ask-tell" for black-box methods; "policy" for RL agents acting in ContinuumFit-v0.
     kind: ClassVar[str] = "ask-tell"
 
@@ -65,8 +96,9 @@ class Optimizer(ABC):
         self.settings = settings
 
     @abstractmethod
-    def ask(self) -> np.ndarray | None:
-        """Next batch of candidates, shape ``(n, 2K)`` inside the bounds; ``None`` when done."""
+    def ask(self) -> np.ndarray | Query | None:
+        """Next batch of candidates, shape ``(n, 2K)`` inside the bounds (or a :class:`Query`);
+        ``None`` when done."""
 
     @abstractmethod
     def tell(self, X: np.ndarray, evaluation: Evaluation) -> None:
@@ -104,6 +136,11 @@ class MethodInfo:
         return self.cls.Settings
 
     @property
+    def information(self) -> str:
+        """The method's information class (:data:`INFORMATION_CLASSES`)."""
+        return str(self.cls.information)
+
+    @property
     def budgeted(self) -> bool:
         """Whether the method runs at the benchmark budget (False: unbudgeted reference)."""
         return bool(self.cls.budgeted)
@@ -121,6 +158,11 @@ def register(name: str, summary: str) -> Callable[[type], type]:
             raise ValueError(f"method name {name!r} is already registered")
         if not dataclasses.is_dataclass(cls.Settings):
             raise TypeError(f"{cls.__name__}.Settings must be a dataclass")
+        if getattr(cls, "information", None) not in INFORMATION_CLASSES:
+            raise TypeError(
+                f"{cls.__name__}.information must be one of {INFORMATION_CLASSES}, "
+                f"got {getattr(cls, 'information', None)!r}"
+            )
         REGISTRY[name] = MethodInfo(name, cls, summary)
         return cls
 

@@ -21,7 +21,8 @@ import numpy as np
 
 from contirob_gym.benchmark.observer import CountedProblem
 from contirob_gym.benchmark.problem import SearchSpace, ShapeFitProblem
-from contirob_gym.benchmark.protocol import get_method, seed_int
+from contirob_gym.benchmark.protocol import Query, get_method, seed_int
+from contirob_gym.kinematics import JACOBIAN_COST
 from contirob_gym.tasks import get_task
 
 
@@ -108,7 +109,7 @@ def plan_trials(config) -> list[TrialSpec]:
     """All trials of a :class:`~contirob_gym.benchmark.config.BenchmarkConfig`, in a fixed order.
 
     Unbudgeted reference methods run once per target (repeat 0; they are multi-start already)
-    with ``budget=None``.
+    with ``budget=None``, and so do deterministic methods (their repeats would be copies).
     """
     task = get_task(config.task)
     shapes = task.targets(config.split)
@@ -131,7 +132,8 @@ def plan_trials(config) -> list[TrialSpec]:
         )
         for index in indices:
             target_id = str(shapes.ids[index].item())
-            for repeat in range(config.repeats if info.budgeted else 1):
+            once = not info.budgeted or info.cls.deterministic
+            for repeat in range(1 if once else config.repeats):
                 specs.append(
                     TrialSpec(
                         label=entry.label,
@@ -171,16 +173,31 @@ def make_problem(spec: TrialSpec) -> tuple[ShapeFitProblem, float]:
 
 
 def _drive_ask_tell(opt, counted: CountedProblem) -> None:
+    name = type(opt).__name__
     while not counted.exhausted:
-        X = opt.ask()
-        if X is None:
+        query = opt.ask()
+        if query is None:
             return
-        X = counted.problem.space.check(X, name=f"{type(opt).__name__}.ask()")
+        X, jac = (query.X, query.jacobian) if isinstance(query, Query) else (query, False)
+        if jac and opt.information != "gradient":
+            raise PermissionError(
+                f"{name} (information class {opt.information!r}) asked for a Jacobian; only "
+                "class 'gradient' may"
+            )
+        X = counted.problem.space.check(X, name=f"{name}.ask()")
+        cost = JACOBIAN_COST if jac else 1
         left = counted.remaining
-        if left is not None and X.shape[0] > left:
-            counted.evaluate(X[:left])  # the budget ends inside this batch: no tell
+        if left is not None and X.shape[0] * cost > left:
+            # the budget ends inside this batch: what fits is evaluated (rows whose Jacobian does
+            # not fit are evaluated without it), then the trial ends without a tell
+            fit = left // cost
+            if fit:
+                counted.evaluate(X[:fit], jacobian=jac)
+            rest = counted.remaining
+            if rest:
+                counted.evaluate(X[fit : fit + rest])
             return
-        ev = counted.evaluate(X)
+        ev = counted.evaluate(X, jacobian=jac)
         opt.tell(X, ev)
         pop = opt.population()
         if pop is not None:

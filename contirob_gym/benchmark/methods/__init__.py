@@ -6,6 +6,7 @@ See :data:`contirob_gym.benchmark.protocol.REGISTRY` and ``contirob_gym.benchmar
 from contirob_gym.benchmark.methods import (  # noqa: F401  (registration side effects)
     cmaes,
     differential_evolution,
+    gradient,
     least_squares,
     nelder_mead,
     nsga2,

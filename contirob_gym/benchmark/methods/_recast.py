@@ -17,7 +17,7 @@ from collections.abc import Callable
 import numpy as np
 
 from contirob_gym.benchmark.problem import Evaluation
-from contirob_gym.benchmark.protocol import Optimizer
+from contirob_gym.benchmark.protocol import Optimizer, Query
 
 
 class _Stop(BaseException):
@@ -38,11 +38,13 @@ class RecastOptimizer(Optimizer):
         self._finished = False
 
     @abstractmethod
-    def run(self, objective: Callable[[np.ndarray], Evaluation]) -> None:
-        """Run the library to completion, evaluating only through ``objective``."""
+    def run(self, objective: Callable[..., Evaluation]) -> None:
+        """Run the library to completion, evaluating only through ``objective(X)`` (or
+        ``objective(X, jacobian=True)`` for information class ``gradient``)."""
 
-    def _objective(self, X: np.ndarray) -> Evaluation:
-        self._to_runner.put(("ask", np.array(X, dtype=np.float64, ndmin=2)))
+    def _objective(self, X: np.ndarray, jacobian: bool = False) -> Evaluation:
+        batch = np.array(X, dtype=np.float64, ndmin=2)
+        self._to_runner.put(("ask", Query(batch, True) if jacobian else batch))
         reply = self._to_worker.get()
         if reply is _STOP:
             raise _Stop
@@ -58,7 +60,7 @@ class RecastOptimizer(Optimizer):
             return
         self._to_runner.put(("done", None))
 
-    def ask(self) -> np.ndarray | None:
+    def ask(self) -> np.ndarray | Query | None:
         if self._finished:
             return None
         if self._thread is None:

@@ -50,6 +50,7 @@ class CMAES(Optimizer):
     """``cma.CMAEvolutionStrategy`` driven by ask/tell."""
 
     Settings = CMAESSettings
+    information = "scalar"
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)

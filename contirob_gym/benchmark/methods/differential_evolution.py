@@ -50,6 +50,7 @@ class DifferentialEvolution(RecastOptimizer):
     """scipy differential evolution, batched per generation."""
 
     Settings = DESettings
+    information = "scalar"
 
     def run(self, objective) -> None:
         s = self.settings

@@ -46,6 +46,7 @@ class MultiStartLeastSquares(RecastOptimizer):
     """Multi-start trust-region least squares on the residual vector."""
 
     Settings = LeastSquaresSettings
+    information = "residual"
     budgeted = False
 
     def run(self, objective) -> None:

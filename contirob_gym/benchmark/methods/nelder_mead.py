@@ -45,6 +45,7 @@ class NelderMead(RecastOptimizer):
     """Restarted scipy Nelder-Mead."""
 
     Settings = NelderMeadSettings
+    information = "scalar"
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)

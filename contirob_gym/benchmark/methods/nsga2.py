@@ -82,6 +82,7 @@ class PymooNSGA2(Optimizer):
     """pymoo NSGA-II driven by ask/tell."""
 
     Settings = NSGA2Settings
+    information = "objectives"
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)

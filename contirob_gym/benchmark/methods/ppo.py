@@ -102,6 +102,7 @@ class PPOAgent(Optimizer):
     """A trained PPO policy; the runner drives it in the env (``kind = "policy"``)."""
 
     Settings = PPOSettings
+    information = "residual"
     TrainSettings = PPOTrainSettings
     kind = "policy"
     env_id = ENV_ID

@@ -36,6 +36,7 @@ class RandomSearch(Optimizer):
     """Uniform random search."""
 
     Settings = RandomSettings
+    information = "scalar"
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
