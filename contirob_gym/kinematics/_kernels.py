@@ -537,13 +537,13 @@ def _jac_lanes(
                     zy = zeta[6 * q + 1, j]
                     zz = zeta[6 * q + 2, j]
                     dx, dy, dz = _cross(zx, zy, zz, st[9, j], st[10, j], st[11, j])
-                    out_dp[j_out, 3 * q, lo + j] = dx + zeta[6 * q + 3, j]
-                    out_dp[j_out, 3 * q + 1, lo + j] = dy + zeta[6 * q + 4, j]
-                    out_dp[j_out, 3 * q + 2, lo + j] = dz + zeta[6 * q + 5, j]
+                    out_dp[lo + j, j_out, q] = dx + zeta[6 * q + 3, j]
+                    out_dp[lo + j, j_out, n_par + q] = dy + zeta[6 * q + 4, j]
+                    out_dp[lo + j, j_out, 2 * n_par + q] = dz + zeta[6 * q + 5, j]
                     tx, ty, tz = _cross(zx, zy, zz, st[2, j], st[5, j], st[8, j])
-                    out_dt[j_out, 3 * q, lo + j] = tx
-                    out_dt[j_out, 3 * q + 1, lo + j] = ty
-                    out_dt[j_out, 3 * q + 2, lo + j] = tz
+                    out_dt[lo + j, j_out, q] = tx
+                    out_dt[lo + j, j_out, n_par + q] = ty
+                    out_dt[lo + j, j_out, 2 * n_par + q] = tz
 
 
 @numba.njit(cache=True, fastmath=_FLAGS, inline="always")
@@ -647,10 +647,11 @@ def _integrate_jacobian(
     wbasis : ndarray, shape (n_segments, 3, K)
         Derivatives of the Magnus inputs ``(w1, w2, w3)`` of every segment with respect to a
         coefficient of their axis (:func:`magnus_basis`).
-    out_dp : ndarray, shape (n_segments // stride + 1, 3 * 2K, B)
-        ``d p / d c_q`` at the stored nodes, ``[node, 3 q + d, shape]`` (written).
-    out_dt : ndarray, shape (n_segments // stride + 1, 3 * 2K, B)
-        ``d (R e3) / d c_q`` at the stored nodes (written).
+    out_dp : ndarray, shape (B, n_segments // stride + 1, 3 * 2K)
+        ``d p_d / d c_q`` at the stored nodes, ``[shape, node, 2K d + q]`` (written; batch-major,
+        the layout of a Jacobian, so callers need no transpose).
+    out_dt : ndarray, shape (B, n_segments // stride + 1, 3 * 2K)
+        ``d (R e3)_d / d c_q`` at the stored nodes, likewise (written).
     """
     n_batch = cx.shape[1]
     out_p[0] = 0.0
@@ -658,8 +659,8 @@ def _integrate_jacobian(
     out_r[0, 0] = 1.0
     out_r[0, 4] = 1.0
     out_r[0, 8] = 1.0
-    out_dp[0] = 0.0
-    out_dt[0] = 0.0
+    out_dp[:, 0] = 0.0
+    out_dt[:, 0] = 0.0
     lo = 0
     while lo + _LANES <= n_batch:
         _jac_block(
@@ -681,8 +682,8 @@ def _integrate_jacobian(
         n_out = out_p.shape[0]
         pp = np.empty((n_out, 3, _LANES))
         rp = np.empty((n_out, 9, _LANES))
-        dpp = np.empty((n_out, out_dp.shape[1], _LANES))
-        dtp = np.empty((n_out, out_dt.shape[1], _LANES))
+        dpp = np.empty((_LANES, n_out, out_dp.shape[2]))
+        dtp = np.empty((_LANES, n_out, out_dt.shape[2]))
         _jac_block(0, cxp, cyp, length, n_segments, stride, basis, wbasis, pp, rp, dpp, dtp)
         for k in range(1, n_out):
             for j in range(rem):
@@ -690,9 +691,9 @@ def _integrate_jacobian(
                     out_p[k, m, lo + j] = pp[k, m, j]
                 for m in range(9):
                     out_r[k, m, lo + j] = rp[k, m, j]
-                for m in range(out_dp.shape[1]):
-                    out_dp[k, m, lo + j] = dpp[k, m, j]
-                    out_dt[k, m, lo + j] = dtp[k, m, j]
+                for m in range(out_dp.shape[2]):
+                    out_dp[lo + j, k, m] = dpp[j, k, m]
+                    out_dt[lo + j, k, m] = dtp[j, k, m]
 
 
 @numba.njit(cache=True, fastmath=_FLAGS)
@@ -735,12 +736,12 @@ def _lm_residuals(width, n_par, n_div, out_p, out_r, out_dp, out_dt, q, t, w, lo
                 row = 3 * i + d
                 for c in range(n_par):
                     for j in range(width):
-                        jac[row * n_par + c, j] = out_dp[node, 3 * c + d, j] * w[lo + j, i]
+                        jac[row * n_par + c, j] = out_dp[j, node, d * n_par + c] * w[lo + j, i]
         for d in range(3):
             row = 3 * n_div + d
             for c in range(n_par):
                 for j in range(width):
-                    jac[row * n_par + c, j] = out_dt[node, 3 * c + d, j]
+                    jac[row * n_par + c, j] = out_dt[j, node, d * n_par + c]
 
 
 @numba.njit(cache=True)
@@ -788,8 +789,8 @@ def _lm_block(
     cy = np.empty((n_modes, width))
     p_ = np.empty((n_out, 3, width))
     r_ = np.empty((n_out, 9, width))
-    dp = np.empty((n_out, 3 * n_par, width))
-    dt = np.empty((n_out, 3 * n_par, width))
+    dp = np.empty((width, n_out, 3 * n_par))
+    dt = np.empty((width, n_out, 3 * n_par))
     res = np.empty((3 * n_div + 3, width))
     jac = np.empty(((3 * n_div + 3) * n_par, width))
     none = np.empty((0, width))
@@ -1289,8 +1290,8 @@ def integrate_jacobian(
     n_out = n_segments // stride + 1
     out_p = np.empty((n_out, 3, batch))
     out_r = np.empty((n_out, 9, batch))
-    out_dp = np.empty((n_out, 3 * n_par, batch))
-    out_dt = np.empty((n_out, 3 * n_par, batch))
+    out_dp = np.empty((batch, n_out, 3 * n_par))
+    out_dt = np.empty((batch, n_out, 3 * n_par))
     basis = gauss_basis(int(n_segments), int(n_modes))
     wbasis = magnus_basis(int(n_segments), int(n_modes))
     _integrate_jacobian(
@@ -1299,6 +1300,6 @@ def integrate_jacobian(
     )  # fmt: skip
     positions = out_p.transpose(2, 0, 1)
     rotations = out_r.transpose(2, 0, 1).reshape(batch, n_out, 3, 3)
-    d_positions = out_dp.reshape(n_out, n_par, 3, batch).transpose(3, 0, 2, 1)
-    d_tangents = out_dt.reshape(n_out, n_par, 3, batch).transpose(3, 0, 2, 1)
+    d_positions = out_dp.reshape(batch, n_out, 3, n_par)
+    d_tangents = out_dt.reshape(batch, n_out, 3, n_par)
     return positions, rotations, d_positions, d_tangents

@@ -231,9 +231,9 @@ def evaluate(
     jac = None
     if jacobian:
         n_par = d_tcp.shape[-1]
-        dp = np.broadcast_to(d_points, (*d.shape, n_par)).reshape(*d.shape[:-2], -1, n_par)
-        dt = np.broadcast_to(d_tcp, (*d_t.shape, n_par))
-        jac = np.concatenate([dp * scale, dt], axis=-2)
+        jac = np.empty((*residuals.shape, n_par))
+        np.multiply(d_points.reshape(*d_points.shape[:-3], -1, n_par), scale, out=jac[..., :-3, :])
+        jac[..., -3:, :] = d_tcp
     return Evaluation(
         mse1=sum_of_squares(flat_d) / (N_DIVISIONS * length * length),
         mse2=sum_of_squares(d_t),
