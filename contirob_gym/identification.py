@@ -18,10 +18,13 @@ reduced to fixed factors):
 - stop when the fitness falls by at most ``ftol`` relative, the step is below ``xtol``
   relative, no damping gives a descent step, or the evaluation budget is spent.
 
-**Fallback.** A shape that has not converged when its first run stops (budget spent, or a non-
-finite value) is restarted from a small deterministic set of starts, :data:`FALLBACK_STARTS`
+**Fallback.** A shape whose first run has not converged (budget spent, or a non-finite value), has
+converged outside the physical range ``|c| <= 2 pi`` (a coefficient that winds the backbone more
+than a full turn: the outer local minima of the landscape), or, when ``refit_above`` is given, has
+converged to a fitness above it, is restarted from a small deterministic set of starts, :data:`FALLBACK_STARTS`
 (first-mode bends of +-pi/2 and +-pi about either axis), sharing the remaining budget; the best
-result wins and all evaluations are counted.
+result wins and all evaluations are counted. Steps are at most 1 rad long (a trust radius in
+coefficient space), so large bends are approached gradually.
 
 **Partial sensing.** ``mask`` selects the sensed division points. The residual then covers the
 ``m`` sensed points with weight ``1 / (L sqrt m)`` (so ``MSE1`` is the mean over the sensed points)
@@ -48,6 +51,9 @@ from contirob_gym.kinematics import (
 
 #: Default evaluation budget per shape (forward evaluations plus ``JACOBIAN_COST`` per Jacobian).
 DEFAULT_BUDGET = 1000
+#: Coefficients beyond this (radians) wind the backbone more than a full turn: a converged fit out
+#: there is taken for one of the landscape's outer local minima and refitted.
+PHYSICAL_RANGE = 2.0 * np.pi
 #: Fallback starts ``(c_x0, c_y0)``, radians: bends of the whole backbone about x or y.
 FALLBACK_STARTS = (
     (np.pi / 2, 0.0),
@@ -138,6 +144,7 @@ def identify(
     budget: int = DEFAULT_BUDGET,
     mask: np.typing.ArrayLike | None = None,
     fallback: bool = True,
+    refit_above: float | None = None,
     ftol: float = 1e-15,
     xtol: float = 1e-12,
     n_segments: int = DEFAULT_SEGMENTS,
@@ -162,7 +169,11 @@ def identify(
     mask : array_like of bool, shape (..., 8), optional
         Sensed division points (see the module docstring); default all eight.
     fallback : bool
-        Restart non-converged shapes from :data:`FALLBACK_STARTS`.
+        Restart shapes that did not converge, or converged above ``refit_above``, from
+        :data:`FALLBACK_STARTS`.
+    refit_above : float, optional
+        Fitness above which a converged first run is also refitted (a task-specific level: the
+        physical optima of dataset v0 lie between about 1e-12 and 1e-4).
     ftol, xtol : float
         Relative fitness-reduction and step tolerances.
     n_segments : int
@@ -204,7 +215,10 @@ def identify(
         raise ValueError(f"budget must be an integer, got {budget!r}")
     if budget < JACOBIAN_COST + 1:
         raise ValueError(f"budget must be >= {JACOBIAN_COST + 1} (one LM step), got {budget}")
-    for name, tol in (("ftol", ftol), ("xtol", xtol)):
+    limits = [("ftol", ftol), ("xtol", xtol)]
+    if refit_above is not None:
+        limits.append(("refit_above", refit_above))
+    for name, tol in limits:
         if not (np.isfinite(tol) and tol >= 0.0):
             raise ValueError(f"{name} must be a finite number >= 0, got {tol!r}")
     q = np.asarray(ideal_points, dtype=np.float64)
@@ -246,7 +260,9 @@ def identify(
     total = per * N_DIVISIONS
     f, evals, iters, conv = _run(x, qf, tf, w, length, total, per, budget, ftol, xtol)
     starts = np.ones(n, dtype=np.int64)
-    redo = np.flatnonzero(~conv | ~np.isfinite(f))
+    wild = np.abs(x).max(axis=1) > PHYSICAL_RANGE
+    high = f > (np.inf if refit_above is None else refit_above)
+    redo = np.flatnonzero(~conv | ~np.isfinite(f) | wild | high)
     if fallback and redo.size:
         n_s = len(FALLBACK_STARTS)
         share = (budget - evals[redo]) // n_s

@@ -713,6 +713,11 @@ def _fwd_block(lo, cx, cy, length, n_segments, stride, basis, out_p, out_r):
 
 # --- batched Levenberg-Marquardt on the 27 residuals (contirob_gym.identify) ----------------------
 
+#: Largest LM step (Euclidean norm in coefficient space, radians): a damped step longer than this
+#: is shortened to it, so a far-off shape is approached in bends of at most 1 rad instead of one
+#: wild Gauss-Newton jump into the landscape's outer local minima.
+_LM_MAX_STEP = 1.0
+
 
 @numba.njit(cache=True, fastmath=_FLAGS, inline="always")
 def _lm_residuals(width, n_par, n_div, out_p, out_r, out_dp, out_dt, q, t, w, lo, res, jac):
@@ -881,9 +886,14 @@ def _lm_block(
             snorm = 0.0
             xnorm = 0.0
             for c in range(n_par):
-                xt[j, c] = xs[j, c] + step[c]
                 snorm += step[c] * step[c]
                 xnorm += xs[j, c] * xs[j, c]
+            shrink = 1.0
+            if snorm > _LM_MAX_STEP * _LM_MAX_STEP:  # a trust radius in coefficient space
+                shrink = _LM_MAX_STEP / math.sqrt(snorm)
+                snorm = _LM_MAX_STEP * _LM_MAX_STEP
+            for c in range(n_par):
+                xt[j, c] = xs[j, c] + shrink * step[c]
             if math.sqrt(snorm) <= xtol * (math.sqrt(xnorm) + xtol):
                 active[j] = False
                 conv[j] = True
