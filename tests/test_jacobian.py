@@ -99,7 +99,7 @@ def test_evaluate_jacobian_matches_finite_differences(K, length, n_segments):
     np.testing.assert_array_equal(ev.mse2, plain.mse2)
 
 
-def test_evaluate_jacobian_broadcasts_one_target_over_the_batch():
+def test_evaluate_jacobian_broadcasts_targets_and_coefficients():
     rng = np.random.default_rng(5)
     c = sample_coeffs(rng, 4, 3, "task")
     q = rng.normal(size=(8, 3))
@@ -112,6 +112,15 @@ def test_evaluate_jacobian_broadcasts_one_target_over_the_batch():
     # the Jacobian of the residuals does not depend on the target
     ev2 = evaluate(c, q + 1.0, -t, 0.5, K=3, jacobian=True)
     np.testing.assert_array_equal(ev.jacobian, ev2.jacobian)
+    # one coefficient vector against a (2, 4) batch of targets
+    qs = rng.normal(size=(2, 4, 8, 3))
+    ts = rng.normal(size=(2, 4, 3))
+    many = evaluate(c[1], qs, ts, 0.5, K=3, jacobian=True)
+    assert many.jacobian.shape == (2, 4, N_RESIDUALS, 6) and many.residuals.shape == (2, 4, 27)
+    for index in np.ndindex(2, 4):
+        np.testing.assert_array_equal(many.jacobian[index], ev.jacobian[1])
+        one = evaluate(c[1], qs[index], ts[index], 0.5, K=3)
+        np.testing.assert_array_equal(many.residuals[index], one.residuals)
 
 
 # ---------------------------------------------------------------- torch autograd
@@ -230,6 +239,7 @@ def test_constant_curvature_about_x_closed_form(theta, length):
     tip_y = -length * (theta * np.sin(theta) - 1.0 + np.cos(theta)) / theta**2
     tip_z = length * (theta * np.cos(theta) - np.sin(theta)) / theta**2
     np.testing.assert_allclose(d_points[-1, :, 0], [0.0, tip_y, tip_z], atol=1e-9 * length)
+    np.testing.assert_allclose(tcp, [0.0, -np.sin(theta), np.cos(theta)], atol=1e-13)
     np.testing.assert_allclose(d_tcp[:, 0], [0.0, -dsin, dcos], atol=1e-9)
 
 
