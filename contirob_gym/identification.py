@@ -22,9 +22,9 @@ reduced to fixed factors):
 converged outside the physical range ``|c| <= 2 pi`` (a coefficient that winds the backbone more
 than a full turn: the outer local minima of the landscape), or, when ``refit_above`` is given, has
 converged to a fitness above it, is restarted from a small deterministic set of starts,
-:data:`FALLBACK_STARTS` (first-mode bends of +-pi/2 and +-pi about either axis), sharing the remaining budget; the best
-result wins and all evaluations are counted. Steps are at most 1 rad long (a trust radius in
-coefficient space), so large bends are approached gradually.
+:data:`FALLBACK_STARTS` (first-mode bends of +-pi/2 and +-pi about either axis), sharing the
+remaining budget; the best result wins and all evaluations are counted. Steps are at most 1 rad
+long (a trust radius in coefficient space), so large bends are approached gradually.
 
 **Partial sensing.** ``mask`` selects the sensed division points. The residual then covers the
 ``m`` sensed points with weight ``1 / (L sqrt m)`` (so ``MSE1`` is the mean over the sensed points)
