@@ -18,7 +18,8 @@ reduced to fixed factors):
 - stop when the fitness falls by at most ``ftol`` relative, the step is below ``xtol``
   relative, no damping gives a descent step, or the evaluation budget is spent.
 
-**Fallback.** A shape whose first run has not converged (budget spent, or a non-finite value), has
+**Fallback.** With the fallback on, the first start may use half of the budget. A shape whose
+first run has not converged (budget spent, or a non-finite value), has
 converged outside the physical range ``|c| <= 2 pi`` (a coefficient that winds the backbone more
 than a full turn: the outer local minima of the landscape), or, when ``refit_above`` is given, has
 converged to a fitness above it, is restarted from a small deterministic set of starts,
@@ -165,7 +166,8 @@ def identify(
     initial : array_like, shape (..., 2, K) or (..., 2K), optional
         Start of the fit (broadcast over the batch); default the straight rod ``c = 0``.
     budget : int
-        Evaluations per shape, all starts together (a Jacobian costs ``JACOBIAN_COST``).
+        Evaluations per shape, all starts together (a Jacobian costs ``JACOBIAN_COST``); with
+        ``fallback`` the first start may use half of it.
     mask : array_like of bool, shape (..., 8), optional
         Sensed division points (see the module docstring); default all eight.
     fallback : bool
@@ -219,7 +221,11 @@ def identify(
     if refit_above is not None:
         limits.append(("refit_above", refit_above))
     for name, tol in limits:
-        if not (np.isfinite(tol) and tol >= 0.0):
+        try:
+            ok = bool(np.isfinite(float(tol)) and float(tol) >= 0.0)
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
             raise ValueError(f"{name} must be a finite number >= 0, got {tol!r}")
     q = np.asarray(ideal_points, dtype=np.float64)
     t = np.asarray(ideal_tcp, dtype=np.float64)
@@ -234,7 +240,10 @@ def identify(
             f"ideal_points {q.shape} and ideal_tcp {t.shape} have incompatible batch shapes"
         ) from None
     if initial is not None:
-        c0 = as_coefficients(initial, K)
+        try:
+            c0 = as_coefficients(initial, K)
+        except ValueError as exc:
+            raise ValueError(str(exc).replace("coeffs ", "initial ", 1)) from None
         try:
             batch_shape = np.broadcast_shapes(batch_shape, c0.shape[:-2])
         except ValueError:
@@ -258,7 +267,12 @@ def identify(
         x[:] = np.broadcast_to(c0, (*batch_shape, 2, K)).reshape(n, 2 * K)
     per = -(-n_segments // N_DIVISIONS)
     total = per * N_DIVISIONS
-    f, evals, iters, conv = _run(x, qf, tf, w, length, total, per, budget, ftol, xtol)
+    # with the fallback on, the first start gets half of the budget, so that a shape it does not
+    # solve has the other half for the restarts
+    first = budget // 2 if fallback else budget
+    first = max(first, JACOBIAN_COST + 1)
+    f, evals, iters, conv = _run(x, qf, tf, w, length, total, per, first, ftol, xtol)
+    conv &= np.isfinite(f)
     starts = np.ones(n, dtype=np.int64)
     wild = np.abs(x).max(axis=1) > PHYSICAL_RANGE
     high = f > (np.inf if refit_above is None else refit_above)

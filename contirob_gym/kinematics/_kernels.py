@@ -881,7 +881,7 @@ def _lm_block(
                         break
             if not solved:
                 active[j] = False
-                conv[j] = True  # no descent direction is left: a stationary point
+                conv[j] = math.isfinite(f[j])  # no descent step is left: a stationary point
                 continue
             snorm = 0.0
             xnorm = 0.0
