@@ -17,21 +17,12 @@ from contirob_gym.kinematics import (
     DEFAULT_SEGMENTS,
     N_DIVISIONS,
     _check_length,
+    check_array,
     evaluate,
     sum_of_squares,
 )
 
 __all__ = ["evaluate_coefficients", "fitness", "mse1", "mse2", "sum_of_squares"]
-
-
-def _as_array(x: np.typing.ArrayLike, name: str, tail: tuple[int, ...]) -> np.ndarray:
-    arr = np.asarray(x, dtype=np.float64)
-    if arr.ndim < len(tail) or arr.shape[arr.ndim - len(tail) :] != tail:
-        want = ", ".join(["..."] + [str(t) for t in tail])
-        raise ValueError(f"{name} must have shape ({want}), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got NaN or infinity")
-    return arr
 
 
 def mse1(
@@ -50,8 +41,8 @@ def mse1(
     -------
     ndarray, shape (...)
     """
-    p = _as_array(points, "points", (N_DIVISIONS, 3))
-    q = _as_array(ideal_points, "ideal_points", (N_DIVISIONS, 3))
+    p = check_array(points, "points", (N_DIVISIONS, 3))
+    q = check_array(ideal_points, "ideal_points", (N_DIVISIONS, 3))
     length = _check_length(length)
     d = np.broadcast_arrays(p, q)[0] - q
     flat = d.reshape(*d.shape[:-2], 3 * N_DIVISIONS)
@@ -70,8 +61,8 @@ def mse2(tcp: np.typing.ArrayLike, ideal_tcp: np.typing.ArrayLike) -> np.ndarray
     -------
     ndarray, shape (...)
     """
-    t = _as_array(tcp, "tcp", (3,))
-    t_ideal = _as_array(ideal_tcp, "ideal_tcp", (3,))
+    t = check_array(tcp, "tcp", (3,))
+    t_ideal = check_array(ideal_tcp, "ideal_tcp", (3,))
     return sum_of_squares(t - t_ideal)
 
 

@@ -44,6 +44,18 @@ def _check_length(length: float) -> float:
     return value
 
 
+def check_array(x: np.typing.ArrayLike, name: str, tail: tuple[int, ...]) -> np.ndarray:
+    """``x`` as a finite float64 array whose trailing axes are ``tail``; ``ValueError`` naming
+    ``name`` otherwise."""
+    arr = np.asarray(x, dtype=np.float64)
+    if arr.ndim < len(tail) or arr.shape[arr.ndim - len(tail) :] != tail:
+        want = ", ".join(["..."] + [str(t) for t in tail])
+        raise ValueError(f"{name} must have shape ({want}), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got NaN or infinity")
+    return arr
+
+
 def _check_positive_int(value: int, name: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
         raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
@@ -287,13 +299,20 @@ def division_poses(
     tcp : ndarray, shape (..., 3)
         The tool-centre-point approach vector ``t = R(L) e3``.
     """
+    c, length, per, total = _division_grid(coeffs, length, n, n_segments, K)
+    p, r = _run(c, length, total, per)
+    return p[..., 1:, :], r[..., -1, :, 2]
+
+
+def _division_grid(coeffs, length, n, n_segments, K) -> tuple[np.ndarray, float, int, int]:
+    """Validated ``(coeffs (..., 2, K), L, per, total)`` of the division-point grid: ``total = n *
+    ceil(n_segments / n)`` segments, a node every ``per`` of them."""
     c = as_coefficients(coeffs, K)
     length = _check_length(length)
     n = _check_positive_int(n, "n")
     n_segments = _check_positive_int(n_segments, "n_segments")
     per = -(-n_segments // n)
-    p, r = _run(c, length, per * n, per)
-    return p[..., 1:, :], r[..., -1, :, 2]
+    return c, length, per, per * n
 
 
 def division_points(result: KinematicsResult, n: int = N_DIVISIONS) -> np.ndarray:
@@ -414,6 +433,7 @@ __all__ = [
     "KinematicsResult",
     "as_coefficients",
     "chebyshev_basis",
+    "check_array",
     "curvature",
     "division_points",
     "division_poses",

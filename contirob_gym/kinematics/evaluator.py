@@ -27,9 +27,9 @@ from contirob_gym.kinematics import (
     DEFAULT_SEGMENTS,
     N_DIVISIONS,
     _check_length,
-    _check_positive_int,
+    _division_grid,
     _kernels,
-    as_coefficients,
+    check_array,
 )
 
 #: Length of the residual vector: 8 division points x 3 coordinates, then the 3 TCP components.
@@ -60,12 +60,6 @@ def sum_of_squares(d: np.ndarray) -> np.ndarray:
     for j in range(1, sq.shape[-1]):
         acc += sq[..., j]
     return acc
-
-
-def _segments(n: int, n_segments: int) -> tuple[int, int]:
-    """``(per, per * n)``: the grid of :func:`~contirob_gym.kinematics.division_poses`."""
-    per = -(-n_segments // n)
-    return per, per * n
 
 
 def division_poses_jacobian(
@@ -107,11 +101,7 @@ def division_poses_jacobian(
     d_tcp : ndarray, shape (..., 3, 2K)
         ``dt / dc``.
     """
-    c = as_coefficients(coeffs, K)
-    length = _check_length(length)
-    n = _check_positive_int(n, "n")
-    n_segments = _check_positive_int(n_segments, "n_segments")
-    per, total = _segments(n, n_segments)
+    c, length, per, total = _division_grid(coeffs, length, n, n_segments, K)
     batch_shape = c.shape[:-2]
     flat = np.ascontiguousarray(c.reshape(-1, 2, c.shape[-1]))
     p, r, dp, dt = _kernels.integrate_jacobian(flat, length, total, per)
@@ -163,16 +153,6 @@ class Evaluation:
         return int(self.mse1.shape[0]) if self.mse1.ndim else 1
 
 
-def _target(x: np.typing.ArrayLike, name: str, tail: tuple[int, ...]) -> np.ndarray:
-    arr = np.asarray(x, dtype=np.float64)
-    if arr.ndim < len(tail) or arr.shape[arr.ndim - len(tail) :] != tail:
-        want = ", ".join(["..."] + [str(t) for t in tail])
-        raise ValueError(f"{name} must have shape ({want}), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got NaN or infinity")
-    return arr
-
-
 def evaluate(
     coeffs: np.typing.ArrayLike,
     ideal_points: np.typing.ArrayLike,
@@ -208,17 +188,15 @@ def evaluate(
     Evaluation
         Arrays over the broadcast batch shape.
     """
-    q = _target(ideal_points, "ideal_points", (N_DIVISIONS, 3))
-    t_ideal = _target(ideal_tcp, "ideal_tcp", (3,))
+    q = check_array(ideal_points, "ideal_points", (N_DIVISIONS, 3))
+    t_ideal = check_array(ideal_tcp, "ideal_tcp", (3,))
     length = _check_length(length)
     if jacobian:
         points, tcp, d_points, d_tcp = division_poses_jacobian(
             coeffs, length, N_DIVISIONS, n_segments, K=K
         )
     else:
-        c = as_coefficients(coeffs, K)
-        n_segments = _check_positive_int(n_segments, "n_segments")
-        per, total = _segments(N_DIVISIONS, n_segments)
+        c, length, per, total = _division_grid(coeffs, length, N_DIVISIONS, n_segments, K)
         flat = np.ascontiguousarray(c.reshape(-1, 2, c.shape[-1]))
         p, r = _kernels.integrate(flat, length, total, per)
         points = p[:, 1:].reshape(*c.shape[:-2], N_DIVISIONS, 3)
