@@ -105,7 +105,12 @@ class RunStore:
         The database file (created with its schema if missing, unless ``readonly``).
     readonly : bool
         Open an existing database for reading only (viewers, exports): nothing in the run
-        folder is created or changed, and a missing file is a ``FileNotFoundError``.
+        folder is created or changed, and a missing file is a ``FileNotFoundError``. The
+        connection is SQLite's ``mode=ro&immutable=1``: a plain ``mode=ro`` reader of a
+        write-ahead-log database still creates and writes the ``-wal``/``-shm`` side files.
+        ``immutable`` reads the main file as a snapshot: for a run that is still being written,
+        trials not yet checkpointed from the writer's ``-wal`` file are not seen (a finished run
+        is checkpointed when its writer closes).
     """
 
     def __init__(self, path: str | Path, *, readonly: bool = False) -> None:
@@ -114,7 +119,8 @@ class RunStore:
         if readonly:
             if not self.path.is_file():
                 raise FileNotFoundError(f"run database {str(self.path)!r} not found")
-            self._conn = sqlite3.connect(f"{self.path.resolve().as_uri()}?mode=ro", uri=True)
+            uri = f"{self.path.resolve().as_uri()}?mode=ro&immutable=1"
+            self._conn = sqlite3.connect(uri, uri=True)
             self._conn.row_factory = sqlite3.Row
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)

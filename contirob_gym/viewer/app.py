@@ -341,6 +341,7 @@ def build_app(
             if given is not None and given != have:
                 raise ViewerError(f"{opt} {given}: the run {str(run)!r} is of {opt[2:]} {have!r}")
         task_obj, split = get_task(run_task), run_split
+        notice = replay.notice
     else:
         try:
             task_obj, notice = _task_or_fallback(task)

@@ -1,8 +1,26 @@
 """Read a run folder made by ``contirob run`` for replay: its trials and their populations.
 
 The folder holds ``results.sqlite`` (:class:`~contirob_gym.benchmark.store.RunStore`). The viewer
-only reads it: the folder and the database must already exist (nothing is created), every trial is
-listed with its status, and a failed trial is shown with its error, never dropped.
+only reads it: the folder and the database must already exist, every trial is listed with its
+status, and a failed trial is shown with its error, never dropped.
+
+Nothing in the folder is created, changed or deleted, not even SQLite's ``-wal``/``-shm`` side
+files: the database is a write-ahead-log database, and a plain read-only connection
+(``mode=ro``) still creates ``results.sqlite-shm`` and ``results.sqlite-wal``, writes its read
+locks into the ``-shm`` file on every query and cannot delete either on close.
+``RunStore(readonly=True)`` therefore opens ``file:…/results.sqlite?mode=ro&immutable=1``: no
+locks, no side files, only the main database file is read.
+
+What ``immutable=1`` implies for a run that is still being written (or was interrupted): SQLite
+then assumes the file never changes, so the viewer sees a **snapshot** of what has been
+checkpointed into ``results.sqlite``, and ignores ``results.sqlite-wal``: trials committed since
+the last checkpoint (for a small run, often all of them until ``contirob run`` exits) are not
+shown, and a checkpoint that rewrites pages while the viewer reads can give an inconsistent read
+(a :class:`RunError`, or populations that do not match the listed trial). This was chosen over
+a live reader because a live reader must write to the writer's ``-shm`` file and may leave side
+files behind, while viewing a finished run (the normal case) must leave the folder as it was.
+When a ``results.sqlite-wal`` exists at start-up the viewer says so (:attr:`RunReplay.notice`);
+restart it once the run has ended (or has been resumed to completion) to see every trial.
 """
 
 from __future__ import annotations
@@ -17,6 +35,8 @@ from pathlib import Path
 DB_NAME = "results.sqlite"
 #: Population method preferred for the replay when a target has several (the paper's NSGA-II).
 PREFERRED_LABEL = "nsga2-paper"
+#: SQLite's side files of a database that is being written (or whose writer was interrupted).
+SIDE_FILES = ("-wal", "-journal")
 
 
 class RunError(ValueError):
@@ -60,11 +80,15 @@ class RunReplay:
         Its ``results.sqlite``.
     trials : list of dict
         One summary per trial (see :func:`_summary`), ordered by key; failed trials included.
+    notice : str
+        Non-empty when the run looks still being written (or interrupted): the trials are a
+        snapshot that may miss the latest ones (see the module's notes).
     """
 
     folder: Path
     db: Path
     trials: list[dict]
+    notice: str = ""
     _generations: dict[str, list] = field(default_factory=dict, repr=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
@@ -94,9 +118,19 @@ class RunReplay:
             rows = _read(db, lambda store: store.trials())
         except sqlite3.DatabaseError as exc:
             raise RunError(f"--run: {str(db)!r} is not a readable run database ({exc})") from None
+        notice = ""
+        side = [db.name + s for s in SIDE_FILES if (folder / (db.name + s)).exists()]
+        if side:
+            notice = (
+                f"run {str(folder)!r} is still being written or was interrupted ({side[0]} "
+                f"exists): showing a read-only snapshot of the {len(rows)} trials checkpointed "
+                f"into {DB_NAME}; trials committed since are not shown and the view may be "
+                f"inconsistent; restart the viewer once the run has ended"
+            )
         if not rows:
-            raise RunError(f"--run: run {str(folder)!r} has no trials yet")
-        return cls(folder=folder, db=db, trials=[_summary(r) for r in rows])
+            more = " (the run is still being written or was interrupted)" if side else ""
+            raise RunError(f"--run: run {str(folder)!r} has no trials yet{more}")
+        return cls(folder=folder, db=db, trials=[_summary(r) for r in rows], notice=notice)
 
     def task_split(self) -> tuple[str, str]:
         """The run's ``(task, split)``; a :class:`RunError` if its trials mix several."""
@@ -167,15 +201,25 @@ class RunReplay:
         """Populations ``(generation, evaluations, X (m, 2K), F (m, 2))`` of a trial, cached."""
         with self._lock:
             if key not in self._generations:
-                self._generations[key] = _read(self.db, lambda store: store.generations(key))
+                try:
+                    gens = _read(self.db, lambda store: store.generations(key))
+                except sqlite3.DatabaseError as exc:
+                    raise RunError(
+                        f"run {str(self.folder)!r}: cannot read the populations of trial "
+                        f"{key!r} ({exc}); was {DB_NAME} changed while the viewer reads it?"
+                    ) from None
+                self._generations[key] = gens
             return self._generations[key]
 
 
 def _read(db: Path, query):
-    """Run ``query(store)`` on a fresh :class:`RunStore` of ``db`` (one per thread and call)."""
+    """Run ``query(store)`` on a fresh read-only :class:`RunStore` of ``db`` (one per call).
+
+    ``RunStore(readonly=True)`` is an ``immutable`` snapshot reader (see the module's notes).
+    """
     from contirob_gym.benchmark.store import RunStore
 
-    if not db.is_file():  # RunStore would create an empty database
+    if not db.is_file():  # sqlite would report "unable to open database file"
         raise RunError(f"--run: {str(db)!r} disappeared")
     with RunStore(db, readonly=True) as store:
         return query(store)

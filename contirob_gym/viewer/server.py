@@ -9,15 +9,23 @@ Routes
 ``GET /api/shape?coeffs=C&target=ID`` model backbone, division points, TCP, MSE1, MSE2
 ``GET /api/run?target=ID[&trial=KEY]`` the target's trials and one trial's generations
 
-Errors are JSON ``{"error": message}`` with status 400 (bad input) or 404 (unknown route). The
-server binds to the loopback address only and answers only requests whose ``Host`` header names
-it (a guard against DNS rebinding); the page loads nothing from outside (a Content-Security-Policy
-of ``'self'``).
+Errors are JSON ``{"error": message}`` with status 400 (bad input, including a malformed request
+target) or 404 (unknown route), and so are the protocol-level errors the stdlib server raises
+itself (400 bad request line, 414 URI too long, 431 header fields too large, 501 unsupported
+method, 505 unsupported HTTP version, HTTP/0.9 included): every reply carries the same
+``Content-Security-Policy``, ``X-Content-Type-Options: nosniff`` and ``Cache-Control: no-store``
+headers and a neutral ``Server: contirob-viewer`` (no Python version). The server binds to the
+loopback address only and answers only requests whose ``Host`` header names it (a guard against
+DNS rebinding); the page loads nothing from outside and may not be framed (a CSP of ``'self'``
+with ``frame-ancestors 'none'``). A connection that sends nothing for ``timeout`` seconds (a
+half-sent request, an idle keep-alive) is closed; a client that goes away mid-request or
+mid-response is dropped quietly (no traceback on stderr).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import re
 import sys
 import traceback
@@ -38,8 +46,17 @@ CONTENT_TYPES = {
     ".js": "text/javascript; charset=utf-8",
     ".css": "text/css; charset=utf-8",
 }
-#: Nothing but the server itself may provide scripts, styles, images or data.
-CSP = "default-src 'self'; img-src 'self' data:; object-src 'none'; base-uri 'none'"
+#: Nothing but the server itself may provide scripts, styles, images or data; no page may frame it.
+CSP = (
+    "default-src 'self'; img-src 'self' data:; object-src 'none'; base-uri 'none'; "
+    "frame-ancestors 'none'"
+)
+#: The ``Server`` header (the stdlib's names the Python version).
+SERVER_NAME = "contirob-viewer"
+#: Seconds a connection may stay silent (mid-request, or idle between keep-alive requests).
+REQUEST_TIMEOUT = 10.0
+#: Errors of a connection whose client went away or stopped reading: dropped without a traceback.
+DISCONNECTS = (ConnectionError, TimeoutError)
 
 _STATIC_NAME = re.compile(r"^[a-z0-9_-]+\.(html|js|css)$")
 
@@ -55,12 +72,26 @@ class ViewerServer(ThreadingHTTPServer):
 
     daemon_threads = True
 
-    def __init__(self, app: ViewerApp, port: int, verbose: bool = False) -> None:
+    def __init__(
+        self, app: ViewerApp, port: int, verbose: bool = False, timeout: float = REQUEST_TIMEOUT
+    ) -> None:
         self.app = app
         self.verbose = verbose
+        #: Socket timeout of each connection (seconds), see :data:`REQUEST_TIMEOUT`.
+        self.request_timeout = float(timeout)
         self.files = static_files()
         app.warm_up()
         super().__init__((HOST, port), ViewerHandler)
+
+    def handle_error(self, request, client_address) -> None:
+        """Drop a vanished client quietly (logged with ``verbose``); print anything else."""
+        exc = sys.exc_info()[1]
+        if isinstance(exc, DISCONNECTS):
+            if self.verbose:
+                print(f"{client_address[0]}:{client_address[1]}: connection dropped "
+                      f"({type(exc).__name__}: {exc})", file=sys.stderr)  # fmt: skip
+            return
+        super().handle_error(request, client_address)
 
     @property
     def port(self) -> int:
@@ -74,14 +105,22 @@ class ViewerServer(ThreadingHTTPServer):
 
 
 def make_server(
-    app: ViewerApp, host: str = HOST, port: int = 0, verbose: bool = False
+    app: ViewerApp,
+    host: str = HOST,
+    port: int = 0,
+    verbose: bool = False,
+    timeout: float = REQUEST_TIMEOUT,
 ) -> ViewerServer:
     """Bind the viewer to ``127.0.0.1:port`` (``port=0``: a free port).
+
+    ``timeout`` (seconds) closes a connection that stays silent that long mid-request or between
+    keep-alive requests, or that stops reading a reply.
 
     Raises
     ------
     ValueError
-        ``host`` is not the loopback address, or ``port`` is not in ``[0, 65535]``.
+        ``host`` is not the loopback address, ``port`` is not in ``[0, 65535]``, or ``timeout``
+        is not a finite positive number.
     """
     if host not in LOOPBACK_NAMES:
         raise ValueError(
@@ -89,7 +128,13 @@ def make_server(
         )
     if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
         raise ValueError(f"port must be an integer in [0, 65535] (0 = a free port), got {port!r}")
-    return ViewerServer(app, port, verbose)
+    if (
+        isinstance(timeout, bool)
+        or not isinstance(timeout, int | float)
+        or not (math.isfinite(timeout) and timeout > 0)
+    ):
+        raise ValueError(f"timeout must be a finite number of seconds > 0, got {timeout!r}")
+    return ViewerServer(app, port, verbose, timeout)
 
 
 class ViewerHandler(BaseHTTPRequestHandler):
@@ -99,14 +144,49 @@ class ViewerHandler(BaseHTTPRequestHandler):
     #: Headers and body go out as two writes; with Nagle's algorithm on, the second waits for
     #: the client's delayed ACK (~40 ms per request on Linux).
     disable_nagle_algorithm = True
+    #: Socket timeout (seconds); each connection takes its server's ``request_timeout``.
+    timeout = REQUEST_TIMEOUT
     server: ViewerServer
+
+    def setup(self) -> None:
+        self.timeout = self.server.request_timeout
+        super().setup()
+
+    def version_string(self) -> str:
+        return SERVER_NAME
 
     def log_message(self, format: str, *args) -> None:
         if self.server.verbose:
             super().log_message(format, *args)
 
-    def _send(self, status: int, body: bytes, content_type: str) -> None:
+    def parse_request(self) -> bool:
+        requestline = str(self.raw_requestline, "iso-8859-1").rstrip("\r\n")
+        if len(requestline.split()) == 2:  # HTTP/0.9: its replies have no status line, no headers
+            self.command, self.requestline, self.request_version = None, requestline, "HTTP/1.0"
+            self.send_error(HTTPStatus.HTTP_VERSION_NOT_SUPPORTED, "HTTP/0.9 is not supported; "
+                            "send an HTTP/1.0 or HTTP/1.1 request")  # fmt: skip
+            return False
+        return super().parse_request()
+
+    def send_error(self, code: int, message: str | None = None, explain: str | None = None) -> None:
+        """A protocol-level error (from the stdlib server) as JSON with the usual headers.
+
+        The status line carries the standard reason phrase only; ``message`` (which may quote the
+        request) goes into the JSON body. The connection is closed afterwards.
+        """
+        self.log_error("code %d, message %s", code, message)
+        if self.request_version == "HTTP/0.9":  # the request line was not understood
+            self.request_version = "HTTP/1.0"  # so that the status line and headers are sent
+        try:
+            reason = HTTPStatus(code).phrase
+        except ValueError:
+            reason = "Error"
+        self._error(code, message or reason, close=True)
+
+    def _send(self, status: int, body: bytes, content_type: str, close: bool = False) -> None:
         self.send_response(status)
+        if close:
+            self.send_header("Connection", "close")
         self.send_header("Content-Type", content_type)
         self.send_header("Content-Length", str(len(body)))
         self.send_header("Cache-Control", "no-store")
@@ -116,12 +196,12 @@ class ViewerHandler(BaseHTTPRequestHandler):
         if self.command != "HEAD":
             self.wfile.write(body)
 
-    def _json(self, obj, status: int = HTTPStatus.OK) -> None:
+    def _json(self, obj, status: int = HTTPStatus.OK, close: bool = False) -> None:
         body = json.dumps(obj, allow_nan=False, separators=(",", ":")).encode()
-        self._send(status, body, "application/json")
+        self._send(status, body, "application/json", close)
 
-    def _error(self, status: int, message: str) -> None:
-        self._json({"error": message}, status)
+    def _error(self, status: int, message: str, close: bool = False) -> None:
+        self._json({"error": message}, status, close)
 
     def _host_ok(self) -> bool:
         host = self.headers.get("Host", "")
@@ -135,10 +215,17 @@ class ViewerHandler(BaseHTTPRequestHandler):
             self._error(HTTPStatus.FORBIDDEN, f"Host header {self.headers.get('Host')!r} refused; "
                         f"open {self.server.url}")  # fmt: skip
             return
-        url = urlsplit(self.path)
+        try:
+            url = urlsplit(self.path)
+        except ValueError as exc:  # e.g. "http://[/x": an unclosed IPv6 bracket
+            message = f"malformed request target {self.path!r} ({exc})"
+            self._error(HTTPStatus.BAD_REQUEST, message, close=True)
+            return
         query = {k: v[-1] for k, v in parse_qs(url.query, keep_blank_values=True).items()}
         try:
             self._route(url.path, query)
+        except DISCONNECTS:
+            raise  # the client went away: nothing to answer (ViewerServer.handle_error)
         except ValueError as exc:
             self._error(HTTPStatus.BAD_REQUEST, str(exc))
         except Exception as exc:
