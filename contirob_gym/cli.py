@@ -64,13 +64,46 @@ COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
 }
 
 
+HELP_WORDS = frozenset({"-h", "--help", "help"})
+VERSION_WORDS = frozenset({"-V", "--version"})
+
+
+def _version() -> str:
+    from contirob_gym import __version__
+
+    return f"contirob-gym {__version__}"
+
+
+def _groups() -> dict[str, list[tuple[str, ...]]]:
+    """First word -> its multi-word commands (``bench`` -> ``bench kinematics``, ...)."""
+    out: dict[str, list[tuple[str, ...]]] = {}
+    for key in COMMANDS:
+        if len(key) > 1:
+            out.setdefault(key[0], []).append(key)
+    return out
+
+
+def _table(keys: Sequence[tuple[str, ...]]) -> list[str]:
+    width = max(len(" ".join(k)) for k in keys)
+    return [f"  {' '.join(k):<{width}}  {COMMANDS[k][1]}" for k in keys]
+
+
 def _usage() -> str:
-    lines = ["usage: contirob COMMAND [ARGS...]", "", "commands:"]
-    width = max(len(" ".join(k)) for k in COMMANDS)
-    for key, (_, text) in COMMANDS.items():
-        lines.append(f"  {' '.join(key):<{width}}  {text}")
+    lines = ["usage: contirob COMMAND [ARGS...]", "       contirob --version", "", "commands:"]
+    lines += _table(list(COMMANDS))
     lines.append("")
     lines.append("Run 'contirob COMMAND --help' for a command's options.")
+    return "\n".join(lines)
+
+
+def _group_usage(group: str) -> str:
+    """Help of a command group: its sub-commands."""
+    keys = _groups()[group]
+    words = "|".join(k[1] for k in keys)
+    lines = [f"usage: contirob {group} {{{words}}} [ARGS...]", "", f"{group} commands:"]
+    lines += _table(keys)
+    lines.append("")
+    lines.append(f"Run 'contirob {group} COMMAND --help' for a command's options.")
     return "\n".join(lines)
 
 
@@ -85,14 +118,25 @@ def _resolve(argv: Sequence[str]) -> tuple[tuple[str, ...], list[str]]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``contirob`` console script."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] in {"-h", "--help", "help"}:
+    if not argv or argv[0] in HELP_WORDS:
         print(_usage())
+        return 0
+    if argv[0] in VERSION_WORDS:
+        print(_version())
         return 0
     try:
         key, rest = _resolve(argv)
     except KeyError:
+        group = argv[0] if argv[0] in _groups() else None
+        if group is not None and len(argv) > 1 and argv[1] in HELP_WORDS:
+            print(_group_usage(group))  # 'contirob bench --help': the group's sub-commands
+            return 0
+        if group is not None and len(argv) == 1:
+            print(f"contirob: {group!r} needs a sub-command\n", file=sys.stderr)
+            print(_group_usage(group), file=sys.stderr)
+            return 2
         print(f"contirob: unknown command {' '.join(argv[:2])!r}\n", file=sys.stderr)
-        print(_usage(), file=sys.stderr)
+        print(_group_usage(group) if group else _usage(), file=sys.stderr)
         return 2
     target, _ = COMMANDS[key]
     module_name, func_name = target.split(":")

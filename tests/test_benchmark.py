@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import sqlite3
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -24,8 +26,10 @@ from contirob_gym.benchmark import (
     run_trial,
 )
 from contirob_gym.benchmark.cli import run_main
-from contirob_gym.benchmark.protocol import REGISTRY, register
+from contirob_gym.benchmark.protocol import REGISTRY, get_method, register
+from contirob_gym.benchmark.runner import TrialSpec
 from contirob_gym.benchmark.store import RESULT_COLUMNS
+from contirob_gym.kinematics import JACOBIAN_COST
 from contirob_gym.metrics import evaluate_coefficients
 from contirob_gym.tasks import get_task
 
@@ -117,6 +121,26 @@ def test_counter_enforces_budget_and_tracks_best(problem):
     assert counted.curve[0][0] == 1
 
 
+@pytest.mark.parametrize("jacobian", [False, True])
+def test_counter_best_is_the_best_row_of_a_batch_not_its_last(problem, jacobian):
+    """The kept candidate re-evaluates to the kept fitness, also when the batch's best row is in
+    the middle (a counter keeping the batch's last row fails this)."""
+    rng = np.random.default_rng(5)
+    exact = get_task("synthetic").targets("test").inputs["coeffs"][0].reshape(1, 6)
+    X = np.concatenate([problem.space.uniform(rng, 2), exact, problem.space.uniform(rng, 3)])
+    fit = problem.evaluate_batch(X).fitness
+    assert int(np.argmin(fit)) == 2 and fit[-1] > fit[2]  # the best row is not the last
+    counted = CountedProblem(problem, budget=None)
+    counted.evaluate(X, jacobian=jacobian)
+    counted.evaluate(problem.space.uniform(rng, 4))  # a later, worse batch changes nothing
+    np.testing.assert_array_equal(counted.best_x, X[2])
+    again = problem.evaluate_batch(counted.best_x[None, :])
+    assert again.fitness[0] == counted.best_fitness == fit[2]
+    assert (again.mse1[0], again.mse2[0]) == counted.best_mse
+    cost = JACOBIAN_COST if jacobian else 1
+    assert counted.curve[-1][:2] == (3 * cost, fit[2])  # reached at the best row's evaluation
+
+
 # --- trials --------------------------------------------------------------------------------------
 
 
@@ -154,8 +178,9 @@ def test_least_squares_reaches_the_known_optimum(tmp_path):
     assert res.fitness < 1e-20 and res.optimum == 0.0
 
 
-@register("test-out-of-bounds", "test only: asks outside the box")
 class _OutOfBounds(Optimizer):
+    """Test only: asks outside the box."""
+
     def ask(self):
         return np.full((3, self.space.dim), 2 * self.space.upper)
 
@@ -163,8 +188,9 @@ class _OutOfBounds(Optimizer):
         pass
 
 
-@register("test-greedy", "test only: asks for more than the budget in one batch")
 class _Greedy(Optimizer):
+    """Test only: asks for more than the budget in one batch."""
+
     told = 0
 
     def ask(self):
@@ -174,18 +200,55 @@ class _Greedy(Optimizer):
         type(self).told += 1
 
 
+TEST_METHODS = {"test-out-of-bounds": _OutOfBounds, "test-greedy": _Greedy}
+
+
+@contextlib.contextmanager
+def registered(methods: dict[str, type]) -> Iterator[None]:
+    """Register test-only methods for the block and remove them afterwards (the registry is
+    global: methods registered at import would leak into every later test of the process)."""
+    get_method("random")  # fill the registry with the shipped methods first
+    clash = sorted(set(methods) & set(REGISTRY))
+    if clash:
+        raise ValueError(f"test methods {clash} are already registered")
+    try:
+        for name, cls in methods.items():
+            register(name, cls.__doc__.strip())(cls)
+        yield
+    finally:
+        for name in methods:
+            REGISTRY.pop(name, None)
+
+
+@pytest.fixture
+def fake_methods() -> Iterator[None]:
+    """The module's test-only methods (``test-*``), registered for one test."""
+    with registered(TEST_METHODS):
+        yield
+
+
+def test_test_methods_are_registered_only_inside_the_fixture():
+    assert not [n for n in REGISTRY if n.startswith("test-")]
+    with registered(TEST_METHODS):
+        assert get_method("test-greedy").cls is _Greedy
+    assert not [n for n in REGISTRY if n.startswith("test-")]
+    with pytest.raises(ValueError, match="unknown method 'test-greedy'"):
+        get_method("test-greedy")
+
+
 def _spec(tmp_path, name):
     (tmp_path / f"{name}.yaml").write_text(f"method: {name}\n")
     return specs_for(tmp_path, [{"config": str(tmp_path / f"{name}.yaml")}], targets=1)[0]
 
 
-def test_out_of_bounds_ask_fails_the_trial_with_traceback(tmp_path):
+def test_out_of_bounds_ask_fails_the_trial_with_traceback(tmp_path, fake_methods):
     res = run_trial(_spec(tmp_path, "test-out-of-bounds"))
     assert res.status == "failed"
     assert "outside the bounds" in res.error and "Traceback" in res.error
 
 
-def test_no_method_evaluates_past_its_budget(tmp_path):
+def test_no_method_evaluates_past_its_budget(tmp_path, fake_methods):
+    _Greedy.told = 0
     res = run_trial(_spec(tmp_path, "test-greedy"))
     assert res.status == "ok" and res.evaluations == 40
     assert _Greedy.told == 0  # a truncated batch is never told
@@ -237,13 +300,13 @@ def test_shipped_benchmark_configs_load(name):
         # the published v0 leaderboard (protocol v1) predates the gradient class of protocol v2
         later = {n for n, info in REGISTRY.items() if info.cls.information == "gradient"}
         assert later == {"gauss-newton", "adam", "lbfgs"}
-        assert {n for n in REGISTRY if not n.startswith("test-")} - later == in_paper
+        assert set(REGISTRY) - later == in_paper
 
 
 # --- store, resume, failures, executors ----------------------------------------------------------
 
 
-def test_store_resume_and_failed_trials(tmp_path):
+def test_store_resume_and_failed_trials(tmp_path, fake_methods):
     (tmp_path / "f.yaml").write_text("method: test-out-of-bounds\n")
     cfg = load_benchmark_config(
         write_config(tmp_path / "c.yaml", [method("random"), {"config": str(tmp_path / "f.yaml")}])
@@ -275,7 +338,7 @@ def test_process_executor_equals_serial(tmp_path):
     assert con[0].execute(q).fetchall() == con[1].execute(q).fetchall()
 
 
-def test_cli_run_prints_table_and_signals_failures(tmp_path, capsys):
+def test_cli_run_prints_table_and_signals_failures(tmp_path, capsys, fake_methods):
     path = write_config(tmp_path / "c.yaml", [method("random")], targets=1)
     assert run_main([str(path), "--out", str(tmp_path / "r"), "--executor", "serial",
                      "--no-progress"], prog="contirob run") == 0  # fmt: skip
@@ -291,8 +354,30 @@ def test_cli_run_prints_table_and_signals_failures(tmp_path, capsys):
     assert "'seeds'" in capsys.readouterr().err
 
 
-def test_trial_spec_is_frozen():
-    assert dataclasses.is_dataclass(plan_trials) is False  # sanity of the import
+def test_trial_spec_is_frozen_and_the_plan_is_stable(tmp_path):
+    path = write_config(tmp_path / "c.yaml", [method("random"), method("cmaes")], repeats=2)
+    specs = plan_trials(load_benchmark_config(path))
+    spec = specs[0]
+    assert isinstance(spec, TrialSpec)
+    for name, value in [("budget", 10**6), ("target_index", 1), ("entropy", (0,)),
+                        ("config_hash", "x"), ("label", "other")]:  # fmt: skip
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(spec, name, value)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        del spec.repeat
+    # the same config (loaded again, or written again) plans the same trials, in the same order
+    again = plan_trials(load_benchmark_config(path))
+    assert again == specs and [s.key for s in again] == [s.key for s in specs]
+    copy = write_config(tmp_path / "d.yaml", [method("random"), method("cmaes")], repeats=2)
+    assert plan_trials(load_benchmark_config(copy)) == specs
+    assert [(s.label, s.target_index, s.repeat) for s in specs] == [
+        (label, i, r) for label in ("random", "cmaes") for i in (0, 1) for r in (0, 1)
+    ]
+    assert len({s.key for s in specs}) == len(specs) == 8
+    assert len({s.entropy for s in specs}) == 8  # every trial its own seed
+
+
+def test_search_space_requires_lower_below_upper():
     space = SearchSpace(np.full(6, -1.0), np.full(6, 1.0))
     with pytest.raises(ValueError, match="lower < upper"):
         SearchSpace(np.full(6, 1.0), np.full(6, 1.0))

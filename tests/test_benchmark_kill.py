@@ -1,5 +1,10 @@
 """SIGKILL a real ``contirob run`` subprocess at several moments, rerun: every trial exists exactly
-once, none is torn, and the final table equals that of an uninterrupted run."""
+once, none is torn, and the final table equals that of an uninterrupted run.
+
+The kills are driven by the run's progress, not by the clock: the test polls the run's SQLite store
+and kills once it holds a given number of trials (or, for the first kill, as soon as the database
+file appears), so the same moments are hit on a fast and on a slow machine.
+"""
 
 from __future__ import annotations
 
@@ -32,10 +37,35 @@ def _count(db: Path) -> int:
         return 0
 
 
-def _launch(cfg: Path, out: Path) -> subprocess.Popen:
+#: Hang guard only (a run that stops making progress fails the test); never a timing assumption.
+HANG_S = 600.0
+#: Poll interval of the store.
+POLL_S = 0.002
+
+
+def _launch(cfg: Path, out: Path, stdout=subprocess.DEVNULL) -> subprocess.Popen:
     args = [sys.executable, "-c", CODE, str(cfg), "--out", str(out), "--executor", "serial",
             "--no-progress"]  # fmt: skip
-    return subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    return subprocess.Popen(args, stdout=stdout, stderr=subprocess.PIPE)
+
+
+def _kill_when(proc: subprocess.Popen, db: Path, stored: int | None) -> int:
+    """SIGKILL ``proc`` as soon as the store holds ``>= stored`` trials (``None``: as soon as the
+    database file exists); returns the trials stored at the kill. Fails if the run ends first."""
+    start = time.monotonic()
+    while (not db.exists()) if stored is None else (_count(db) < stored):
+        if proc.poll() is not None:
+            err = proc.stderr.read().decode() if proc.stderr else ""
+            raise AssertionError(
+                f"the run ended (code {proc.returncode}) with {_count(db)} trials stored, "
+                f"before the kill at {stored}: {err}"
+            )
+        assert time.monotonic() - start < HANG_S, f"no progress to {stored} trials"
+        time.sleep(POLL_S)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL  # killed, not finished
+    return _count(db)
 
 
 def test_sigkill_then_resume_gives_the_uninterrupted_result(tmp_path):
@@ -52,23 +82,19 @@ def test_sigkill_then_resume_gives_the_uninterrupted_result(tmp_path):
     n_trials = len(plan_trials(cfg))
     out = tmp_path / "killed"
     db = out / "results.sqlite"
-    kills = 0
-    for wait_rows in (0, 5, 14, 25):  # 0: killed while starting up or creating the schema
-        proc = _launch(cfg_path, out)
-        deadline = time.monotonic() + 60
-        while _count(db) < wait_rows and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.005)
-        if wait_rows == 0:
-            time.sleep(1.5)
-        if proc.poll() is None:
-            os.kill(proc.pid, signal.SIGKILL)
-            kills += 1
-        proc.wait()
-        assert _count(db) < n_trials or proc.returncode == 0
-    assert kills >= 3
-    final = _launch(cfg_path, out)
-    _, err = final.communicate(timeout=120)
+    assert n_trials == 36
+    # None: killed while starting up or creating the schema; then after 5, 14 and 25 trials
+    stored = []
+    for at in (None, 5, 14, 25):
+        stored.append(_kill_when(_launch(cfg_path, out), db, at))
+        assert stored[-1] < n_trials  # every kill interrupted an unfinished run
+    assert stored[1:] == sorted(stored[1:]) and stored[1] >= 5 and stored[3] >= 25
+    final = _launch(cfg_path, out, stdout=subprocess.PIPE)
+    text, err = final.communicate(timeout=HANG_S)
     assert final.returncode == 0, err.decode()
+    # the resume runs exactly the trials the kills left unstored
+    done = stored[-1]
+    assert f"({n_trials - done} run now, {done} already stored, 0 failed)" in text.decode()
 
     with sqlite3.connect(db) as con:
         assert con.execute("PRAGMA integrity_check").fetchone()[0] == "ok"

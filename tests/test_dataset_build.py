@@ -14,7 +14,7 @@ from contirob_gym.tasks import TASKS
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "dataset_v0.yaml"
-HAVE_V0 = (datasets.data_dir() / "v0.zip").exists()
+HAVE_V0 = (datasets.package_data_dir() / "v0.zip").exists()
 needs_v0 = pytest.mark.skipif(not HAVE_V0, reason="dataset v0 not built")
 
 
@@ -60,8 +60,8 @@ def test_shipped_archive_matches_a_rebuilt_slice_byte_for_byte():
 @needs_v0
 def test_shipped_dataset_sizes_checksum_and_optima():
     meta = datasets.manifest("v0")
-    assert (datasets.data_dir() / "v0.zip").stat().st_size <= 20e6
-    assert len(meta["sha256"]) == 64
+    assert (datasets.package_data_dir() / "v0.zip").stat().st_size <= 20e6
+    assert meta["sha256"] == datasets.PUBLISHED["v0"]
     for robot in datasets.ROBOTS:
         for split, n_min in (("train", 2000), ("val", 200), ("test", 200)):
             shapes = datasets.load("v0", split=split, robot=robot)
@@ -89,11 +89,19 @@ def test_task_bounds_contain_every_reference_optimum_with_margin():
 
 
 @pytest.mark.slow
-@needs_v0
-def test_full_rebuild_reproduces_the_shipped_checksum(tmp_path):
-    """The whole v0 archive rebuilds to the same bytes (about 10 minutes on 2 cores)."""
+def test_full_rebuild_reproduces_the_published_checksum(tmp_path):
+    """The whole v0 archive rebuilds to the pinned bytes (about 10 minutes on 2 cores).
+
+    The rebuild goes to a temporary folder: the package's data folder is never written.
+    """
+    from contirob_gym.datasets._store import read_manifest, sha256
     from contirob_gym.datasets.build import main
 
+    package = datasets.package_data_dir()
+    before = {p.name: p.read_bytes() for p in package.iterdir() if p.is_file()}
     assert main([str(CONFIG), "--out", str(tmp_path), "--no-progress"]) == 0
-    rebuilt = datasets._store.read_manifest(tmp_path / "v0.zip")["sha256"]
-    assert rebuilt == datasets.manifest("v0")["sha256"]
+    assert {p.name: p.read_bytes() for p in package.iterdir() if p.is_file()} == before
+    assert sha256((tmp_path / "v0.zip").read_bytes()) == datasets.PUBLISHED["v0"]
+    assert read_manifest(tmp_path / "v0.zip")["sha256"] == datasets.PUBLISHED["v0"]
+    with datasets.use_data_dir(tmp_path):
+        assert datasets.load("v0").checksum == datasets.PUBLISHED["v0"]

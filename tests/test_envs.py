@@ -170,7 +170,7 @@ def test_reward_is_minus_the_info_terms_and_matches_the_metrics(env_id, fake_v0)
     for _ in range(10):
         obs, reward, _, _, info = env.step(rng.uniform(-1, 1, env.action_space.shape))
         assert reward == -(info["mse1"] + info["mse2"])
-        tid = info["target_id"]
+        tid = info["target_index"]
         ideal, tcp = shapes.division_points[tid], shapes.tcp[tid]
         m1, m2 = evaluate_coefficients(info["coeffs"], ideal, tcp, L, K=inner.K)
         assert info["fitness"] == pytest.approx(m1 + m2, rel=1e-12, abs=1e-15)
@@ -188,7 +188,7 @@ def test_reward_is_minus_the_info_terms_and_matches_the_metrics(env_id, fake_v0)
 
 def test_observation_shows_the_model_shape(fake_v0):
     env = gym.make("ContinuumFit-v0")
-    obs, info = env.reset(seed=0, options={"target_id": 2})
+    obs, info = env.reset(seed=0, options={"target_index": 2})
     assert info["evaluations"] == 0 and info["best_fitness"] == np.inf
     np.testing.assert_allclose(obs[24:48].reshape(8, 3)[:, 2], np.arange(1, 9) / 8, atol=1e-7)
     np.testing.assert_allclose(obs[51:54], [0, 0, 1], atol=1e-7)
@@ -201,12 +201,12 @@ def test_success_at_the_reference_optimum_terminates(env_id, fake_v0):
     env = gym.make(env_id)
     inner = env.unwrapped
     opt = inner.targets.optimum(inner.K)
-    _, info = env.reset(seed=0, options={"target_id": 1, "start": opt.coeffs[1]})
+    _, info = env.reset(seed=0, options={"target_index": 1, "start": opt.coeffs[1]})
     assert not info["is_success"]  # nothing evaluated yet
     _, _, terminated, truncated, info = env.step(np.zeros(2 * inner.K, np.float32))
     assert terminated and not truncated and info["is_success"]
     assert info["fitness"] == pytest.approx(opt.fitness[1], rel=1e-9, abs=1e-12)
-    _, info = env.reset(seed=0, options={"target_id": 1})
+    _, info = env.reset(seed=0, options={"target_index": 1})
     _, _, terminated, _, info = env.step(np.zeros(2 * inner.K, np.float32))
     assert not terminated and not info["is_success"]
 
@@ -253,7 +253,7 @@ def test_noisy_variant_rewards_the_reading_and_scores_the_true_shape(fake_v0):
     inner = env.unwrapped
     sigma = inner.config.sensor_noise
     start = inner.targets.optimum(3).coeffs[0]  # near the target: the cross term stays small
-    obs0, _ = env.reset(seed=1, options={"target_id": 0, "start": start})
+    obs0, _ = env.reset(seed=1, options={"target_index": 0, "start": start})
     L = inner.targets.length
     true_ideal = inner.targets.division_points[0]
     excess, readings = [], [obs0[:24]]
@@ -277,26 +277,7 @@ def test_noisy_variant_rewards_the_reading_and_scores_the_true_shape(fake_v0):
     assert info["best_fitness"] == info["fitness"]  # the coefficients never moved
 
 
-def test_bounds_contain_every_reference_optimum_with_margin(fake_v0):
-    for name in ("synthetic", "paper", "s-shape"):
-        _assert_optima_inside(name)
-
-
-@needs_v0
-def test_bounds_contain_every_shipped_reference_optimum_with_margin():
-    datasets._read.cache_clear()
-    _core.clear_target_cache()
-    for name in ("paper", "s-shape"):
-        _assert_optima_inside(name)
-
-
-def _assert_optima_inside(name):
-    task = get_task(name)
-    lo, hi = task.bounds()
-    margin = 0.1 * (hi - lo) / 2
-    for split in datasets.SPLITS:
-        coeffs = task.targets(split).optimum(task.K).coeffs.reshape(-1, 2 * task.K)
-        assert np.all(coeffs >= lo + margin) and np.all(coeffs <= hi - margin), (name, split)
+# the task boxes against the shipped optima: tests/test_env_bounds.py
 
 
 def test_fake_dataset_stand_in_has_the_documented_robots(fake_v0):
@@ -327,19 +308,19 @@ def test_bad_actions_raise_value_errors_naming_the_problem():
 def test_bad_reset_options_raise_value_errors_listing_what_is_valid():
     env = gym.make("ContinuumFitSynthetic-v0")
     with pytest.raises(ValueError, match=r"unknown reset option\(s\) \['seed_id'\]; valid "
-                       r"options: \['target_id', 'start'\]"):  # fmt: skip
+                       r"options: \['target_index', 'start'\]"):  # fmt: skip
         env.reset(options={"seed_id": 3})
     n = len(env.unwrapped.targets)
     for bad in (n, -1, 2.5, True, "3"):
         with pytest.raises(ValueError, match=rf"must be an integer in \[0, {n - 1}\]"):
-            env.reset(options={"target_id": bad})
+            env.reset(options={"target_index": bad})
     with pytest.raises(ValueError, match=r"start must be one of \['zeros', 'random'\]"):
         env.reset(options={"start": "ones"})
     with pytest.raises(ValueError, match=r"shape \(6,\) or \(2, 3\)"):
         env.reset(options={"start": np.zeros(4)})
     with pytest.raises(ValueError, match="must lie in the task's bounds"):
         env.reset(options={"start": np.full(6, 10.0)})
-    assert env.reset(options={"target_id": n - 1})[1]["target_id"] == n - 1
+    assert env.reset(options={"target_index": n - 1})[1]["target_index"] == n - 1
 
 
 def test_unknown_variant_keyword_fails_at_make_with_the_valid_names():

@@ -125,12 +125,12 @@ def test_reset_mask_and_per_env_targets():
     actions = np.full((4, 6), 0.5, np.float32)
     _assert_same(vec.step(actions), sync.step(actions), "step")
     mask = np.array([True, False, True, False])
-    out_v = vec.reset(options={"reset_mask": mask.copy(), "target_id": 3})
-    out_s = sync.reset(options={"reset_mask": mask.copy(), "target_id": 3})
+    out_v = vec.reset(options={"reset_mask": mask.copy(), "target_index": 3})
+    out_s = sync.reset(options={"reset_mask": mask.copy(), "target_index": 3})
     _assert_same(out_v, out_s, "masked reset")
-    assert list(out_v[1]["_target_id"]) == list(mask)
-    _, info = vec.reset(options={"target_id": [0, 1, 2, 3]})
-    assert list(info["target_id"]) == [0, 1, 2, 3]
+    assert list(out_v[1]["_target_index"]) == list(mask)
+    _, info = vec.reset(options={"target_index": [0, 1, 2, 3]})
+    assert list(info["target_index"]) == [0, 1, 2, 3]
 
 
 def test_vector_bad_input():
@@ -147,7 +147,7 @@ def test_vector_bad_input():
     with pytest.raises(ValueError, match="unknown reset option"):
         vec.reset(options={"bogus": 1})
     with pytest.raises(ValueError, match=r"must be one index or 3 indices"):
-        vec.reset(options={"target_id": [0, 1]})
+        vec.reset(options={"target_index": [0, 1]})
     with pytest.raises(ValueError, match=r"unknown ContinuumFitEnv argument\(s\) \['noise'\]"):
         gym.make_vec("ContinuumFitSynthetic-v0", vectorization_mode="vector_entry_point", noise=1)
     with pytest.raises(ValueError, match="num_threads"):

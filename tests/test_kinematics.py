@@ -71,6 +71,27 @@ def test_constant_curvature_about_y(k):
     np.testing.assert_allclose(res.positions[-1], expected_tip, atol=1e-12)
 
 
+@pytest.mark.parametrize("theta", [0.7, -2.0, 3.0, 2 * np.pi])
+def test_constant_curvature_about_y_at_a_length_other_than_one(theta):
+    """u_y = theta / L (constant mode c_y0 = theta) at L = 0.37 bends the rod by theta toward +x:
+    p(s) = (L (1 - cos(theta s / L)) / theta, 0, L sin(theta s / L) / theta), tangent
+    (sin theta, 0, cos theta) at the tip (closed form; a u_y missing its 1/L fails this)."""
+    length = 0.37
+    res = forward_kinematics([0, 0, 0, theta, 0, 0], length)
+    s = res.s
+    phi = theta * s / length
+    expected = np.stack([length * (1 - np.cos(phi)) / theta, np.zeros_like(s),
+                         length * np.sin(phi) / theta], -1)  # fmt: skip
+    np.testing.assert_allclose(res.positions, expected, atol=1e-12 * length)
+    tip = [length * (1 - np.cos(theta)) / theta, 0.0, length * np.sin(theta) / theta]
+    np.testing.assert_allclose(res.positions[-1], tip, atol=1e-12 * length)
+    np.testing.assert_allclose(tcp_vector(res), [np.sin(theta), 0, np.cos(theta)], atol=1e-12)
+    phi_i = theta * np.arange(1, 9) / 8  # division points s_i = i L / 8
+    points = np.stack([length * (1 - np.cos(phi_i)) / theta, np.zeros(8),
+                       length * np.sin(phi_i) / theta], -1)  # fmt: skip
+    np.testing.assert_allclose(division_points(res), points, atol=1e-12 * length)
+
+
 @pytest.mark.parametrize(("a", "b"), [(1.0, 1.0), (2.0, -0.5), (-1.5, 3.0)])
 def test_constant_curvature_about_mixed_axis(a, b):
     """u = (a, b, 0): a circle in the plane normal to n = u/|u|, turning toward n x e3."""

@@ -339,3 +339,33 @@ def test_paper_task_ratios_scores_and_success_against_the_dataset(fake_v0):
     success = np.mean([r["fitness"] <= 1.1 * r["optimum"] + 1e-6 for r in cm])
     assert float(table["cmaes"]["success_rate"]) == success
     assert "| n/a |" not in md.split("## Budget 30")[1]
+
+
+def test_success_counts_fitness_within_the_env_factor_of_the_optimum(fake_v0):
+    """A raw row at 1.05x its optimum is a success under the env's factor 1.1, one at 1.2x is not
+    (the fake optima dwarf the absolute tolerance, so the factor decides)."""
+    from contirob_gym.leaderboard.raw import PROTOCOL, write_raw
+
+    ref = reference("paper", "test")
+    assert (ref.success_factor, ref.success_atol) == (1.1, 1e-6)  # ContinuumFit-v0's defaults
+    ratios = {0: 1.05, 1: 1.2, 2: 1.05, 3: 1.0999}
+    rows = []
+    for i, ratio in ratios.items():
+        opt = float(ref.optimum[i])
+        assert 0.05 * opt > 10 * ref.success_atol  # the tolerance cannot decide these rows
+        fit = ratio * opt
+        rows.append({
+            "protocol": PROTOCOL, "env_id": ref.env_id, "task": "paper", "dataset": ref.dataset,
+            "dataset_checksum": ref.checksum, "split": "test", "K": ref.K, "budget": 30,
+            "run_seed": 0, "config_hash": "h", "label": "m", "method": "cmaes",
+            "target_index": i, "target_id": ref.ids[i], "repeat": 0, "status": "ok",
+            "mse1": fit, "mse2": 0.0, "fitness": fit, "optimum": opt, "evaluations": 30,
+            "wall_time": 1.0, "evals_to_2x": 1, "learned": False, "train_steps": None,
+            "train_time": None, "error": None,
+        })  # fmt: skip
+    root = fake_v0 / "leaderboards"
+    write_raw(root / "raw" / "factor.csv", rows, ["hand-made rows"], [])
+    texts = generate(root)
+    (row,) = csv.DictReader(texts[root / f"{ref.env_id}.csv"].splitlines())
+    assert float(row["success_rate"]) == 0.75  # 1.05, 1.05 and 1.0999 succeed; 1.2 does not
+    assert "| 75% (3/4) |" in texts[root / f"{ref.env_id}.md"]

@@ -16,7 +16,7 @@ from contirob_gym.tasks import get_task
 
 ROOT = Path(__file__).resolve().parent.parent
 get_method("random")  # fills the registry
-BLACK_BOX = sorted(n for n, m in REGISTRY.items() if m.cls.kind == "ask-tell" and "test-" not in n)
+BLACK_BOX = sorted(n for n, m in REGISTRY.items() if m.cls.kind == "ask-tell")
 TINY = {"least-squares": {"n_starts": 2, "max_nfev": 60}}
 
 
@@ -39,6 +39,15 @@ def test_registry_has_the_issue_methods():
         assert (ROOT / "configs" / "methods" / f"{name}.yaml").exists()
         data = yaml.safe_load((ROOT / "configs" / "methods" / f"{name}.yaml").read_text())
         assert data["method"] == name
+
+
+def test_registry_holds_exactly_the_shipped_methods():
+    """Every registered name is a shipped method with its config: tests register their own
+    methods only for the duration of a test, never at import."""
+    for name in REGISTRY:
+        path = ROOT / "configs" / "methods" / f"{name}.yaml"
+        assert path.exists(), name
+        assert yaml.safe_load(path.read_text())["method"] == name
 
 
 @pytest.mark.parametrize("name", BLACK_BOX)
@@ -74,3 +83,41 @@ def test_method_beats_nothing_worse_than_a_straight_rod_or_random(name):
     res = run_trial(spec_for(name, budget=200))
     assert res.status == "ok", res.error
     assert res.fitness < straight
+
+
+def test_ppo_changes_no_process_wide_torch_threads(monkeypatch):
+    """Loading a PPO model sets no global thread count; a trial acts on one torch thread and
+    gives the caller's count back after every action."""
+    torch = pytest.importorskip("torch")
+    pytest.importorskip("stable_baselines3")
+    from contirob_gym.benchmark.methods import ppo
+
+    entry = load_method_config(ROOT / "configs" / "methods" / "ppo-synthetic.yaml")
+    target = str(get_task("synthetic").targets("test").ids[1].item())
+    spec = TrialSpec(
+        label="ppo", method="ppo", settings=entry.settings, task="synthetic", split="test",
+        target_index=1, target_id=target, repeat=0, budget=5,
+        entropy=trial_seed(7, "ppo", target, 0), config_hash="test",
+    )  # fmt: skip
+    before = torch.get_num_threads()
+    caller = 3 if before != 3 else 2
+    seen: list[int] = []
+    try:
+        torch.set_num_threads(caller)
+        ppo._load_model.cache_clear()
+        model = ppo._load_model(entry.settings["model"], entry.settings["model_sha256"])
+        assert torch.get_num_threads() == caller  # loading is side-effect free
+        predict = type(model).predict
+
+        def spy(self, *args, **kwargs):
+            seen.append(torch.get_num_threads())
+            return predict(self, *args, **kwargs)
+
+        monkeypatch.setattr(type(model), "predict", spy)
+        res = run_trial(spec)
+        assert res.status == "ok", res.error
+        assert seen == [ppo.EVAL_TORCH_THREADS] * 5  # measured on one thread, every step
+        assert torch.get_num_threads() == caller  # and restored afterwards
+    finally:
+        torch.set_num_threads(before)
+        ppo._load_model.cache_clear()

@@ -6,25 +6,118 @@ import argparse
 import dataclasses
 import shlex
 import sys
+import types
+import typing
+from collections.abc import Callable
 from pathlib import Path
 
 from contirob_gym.benchmark.config import ConfigError, load_benchmark_config, load_method_config
 from contirob_gym.benchmark.executors import EXECUTORS
 from contirob_gym.benchmark.summary import results_table, timing_table
 
+#: Words a boolean option accepts (compared case-insensitively).
+TRUE_WORDS = ("true", "1", "yes")
+FALSE_WORDS = ("false", "0", "no")
+#: Words an optional (``X | None``) option accepts for ``None`` (compared case-insensitively).
+NONE_WORDS = ("none", "null")
+
+
+def parse_bool(text: str) -> bool:
+    """``true``/``1``/``yes`` -> True, ``false``/``0``/``no`` -> False (any case); else an error."""
+    word = text.strip().lower()
+    if word in TRUE_WORDS:
+        return True
+    if word in FALSE_WORDS:
+        return False
+    raise argparse.ArgumentTypeError(
+        f"expected one of {'/'.join(TRUE_WORDS + FALSE_WORDS)} (any case), got {text!r}"
+    )
+
+
+def _scalar_parser(tp: type) -> tuple[Callable[[str], typing.Any], str]:
+    """Text -> value for a scalar field type, and its metavar."""
+    if tp is bool:
+        return parse_bool, "BOOL"
+    if tp in (int, float, str):
+
+        def parse(text: str, tp=tp):
+            try:
+                return tp(text)
+            except ValueError:
+                raise argparse.ArgumentTypeError(
+                    f"expected {'an' if tp is int else 'a'} {tp.__name__}, got {text!r}"
+                ) from None
+
+        return parse, tp.__name__.upper()
+    if tp is Path:
+        return Path, "PATH"
+    raise TypeError(f"unsupported field type {tp!r}")
+
+
+def _field_parser(tp) -> tuple[Callable[[str], typing.Any], str]:
+    """Text -> value for a field annotation (a scalar, or ``scalar | None``), and its metavar."""
+    origin = typing.get_origin(tp)
+    if origin is typing.Union or origin is types.UnionType:
+        args = typing.get_args(tp)
+        inner = [a for a in args if a is not type(None)]
+        if len(inner) != 1 or len(args) != 2:
+            raise TypeError(f"unsupported field type {tp!r}: only X or X | None")
+        parse, metavar = _scalar_parser(inner[0])
+
+        def optional(text: str):
+            return None if text.strip().lower() in NONE_WORDS else parse(text)
+
+        return optional, f"{metavar}|none"
+    return _scalar_parser(tp)
+
+
+def dataclass_parser(
+    cls: type, doc: str | None = None, prog: str | None = None
+) -> argparse.ArgumentParser:
+    """The parser of :func:`parse_dataclass_args` (one ``--name`` option per init field).
+
+    Field types: ``bool`` (``true/false``, ``1/0``, ``yes/no``, any case; ``--name`` alone is
+    true), ``int``, ``float``, ``str``, ``Path``, and each of them ``| None`` (``none`` or
+    ``null`` for ``None``). Fields without a default are required options.
+
+    Raises
+    ------
+    TypeError
+        A field of another type (naming the field).
+    """
+    parser = argparse.ArgumentParser(prog=prog, description=(doc or "").split("\n\n")[0])
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        try:
+            parse, metavar = _field_parser(hints[f.name])
+        except TypeError as exc:
+            raise TypeError(f"{cls.__name__}.{f.name}: {exc}") from None
+        kwargs: dict[str, typing.Any] = {"type": parse, "metavar": metavar}
+        if hints[f.name] is bool:
+            kwargs.update(nargs="?", const=True)
+        if f.default is not dataclasses.MISSING:
+            kwargs["default"] = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            kwargs["default"] = f.default_factory()
+        else:
+            kwargs["required"] = True
+        text = str(f.metadata.get("help", "")).replace("%", "%%")
+        if "default" in kwargs:
+            text += f" (default: {kwargs['default']})".replace("%", "%%")
+        parser.add_argument(f"--{f.name}", help=text.strip(), **kwargs)
+    return parser
+
 
 def parse_dataclass_args(cls: type, doc: str | None, argv: list[str] | None = None):
     """Parse the command line into dataclass ``cls``; each field's ``metadata["help"]`` and
-    default become its ``--name`` option (the baseline scripts' config dataclasses)."""
-    parser = argparse.ArgumentParser(description=(doc or "").split("\n\n")[0])
-    for f in dataclasses.fields(cls):
-        parser.add_argument(
-            f"--{f.name}",
-            type=type(f.default),
-            default=f.default,
-            help=f"{f.metadata.get('help', '')} (default: {f.default})",
-        )
-    return cls(**vars(parser.parse_args(argv)))
+    default become its ``--name`` option (the baseline scripts' config dataclasses).
+
+    See :func:`dataclass_parser` for the accepted field types; a bad value exits with status 2
+    and argparse's message naming the option.
+    """
+    return cls(**vars(dataclass_parser(cls, doc).parse_args(argv)))
 
 
 def run_main(argv: list[str], prog: str = "contirob run") -> int:

@@ -9,7 +9,6 @@ picklable function of a :class:`TrialSpec`; it never raises: a failing method gi
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 import time
@@ -152,9 +151,19 @@ def plan_trials(config) -> list[TrialSpec]:
     return specs
 
 
-@functools.lru_cache(maxsize=8)
 def _targets(task_name: str, split: str):
+    """The task's targets (read-only; archives are cached by :mod:`contirob_gym.datasets`)."""
     return get_task(task_name).targets(split)
+
+
+def _clear_cache() -> None:
+    from contirob_gym import datasets
+
+    datasets.clear_cache()
+
+
+# kept for callers of the former lru_cache (use contirob_gym.datasets.clear_cache)
+_targets.cache_clear = _clear_cache  # type: ignore[attr-defined]
 
 
 def make_problem(spec: TrialSpec) -> tuple[ShapeFitProblem, float]:
@@ -217,7 +226,7 @@ def _drive_policy(agent, counted: CountedProblem, spec: TrialSpec, seed) -> None
         ids = env.unwrapped.targets.ids
         if str(ids[spec.target_index].item()) != spec.target_id:
             raise ValueError(f"env target {spec.target_index} is not {spec.target_id!r}")
-        options = {"target_id": spec.target_index}
+        options = {"target_index": spec.target_index}
         obs, _ = env.reset(seed=seed_int(seed), options=options)
         while not counted.exhausted:
             obs, _, terminated, truncated, info = env.step(agent.act(obs))

@@ -7,30 +7,60 @@ model reaches at ``K`` modes, with the coefficients reaching it (DESIGN.md secti
 
 ``load("v0", split="test", robot="one_segment")`` reads the shipped archive and verifies its
 checksum; :func:`synthetic` makes model shapes with known coefficients (optimum 0).
+
+Integrity
+---------
+- Every array of a :class:`ShapeSet` and :class:`Optimum` is read-only (``flags.writeable`` is
+  False), so a user cannot corrupt what the next :func:`load` returns; copy before editing.
+- This module holds the one process-wide cache of dataset-derived values (:func:`cached`, used by
+  :func:`load` and by the leaderboard's references). Its keys include the data folder and the
+  size and modification time of every archive in it, so pointing the loader elsewhere or
+  rewriting an archive never serves stale data; :func:`clear_cache` empties it.
+- The checksums of the published versions are pinned in :data:`PUBLISHED`: a published version is
+  only loaded if its archive (and manifest) match, wherever it is read from.
+- :func:`use_data_dir` (or the ``CONTIROB_DATA_DIR`` environment variable) points the loader at
+  another folder, e.g. one written by ``contirob generate-dataset CONFIG --out DIR``.
 """
 
 from __future__ import annotations
 
+import os
+import threading
+from collections import OrderedDict
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
-from contirob_gym.datasets._store import ChecksumError, read_archive, read_manifest
+from contirob_gym.datasets._store import (
+    ChecksumError,
+    archive_arrays,
+    read_archive,
+    read_manifest,
+    sha256,
+)
 from contirob_gym.kinematics import N_DIVISIONS, as_coefficients, division_poses, forward_kinematics
 
 __all__ = [
+    "DATA_DIR_ENV",
+    "PUBLISHED",
     "ROBOTS",
     "SPLITS",
     "ChecksumError",
     "Optimum",
     "ShapeSet",
     "available",
+    "cached",
+    "clear_cache",
     "data_dir",
     "load",
     "manifest",
+    "package_data_dir",
     "synthetic",
+    "use_data_dir",
 ]
 
 #: Robots of the shipped datasets.
@@ -39,9 +69,119 @@ ROBOTS = ("one_segment", "two_segment")
 SPLITS = ("train", "val", "test")
 
 
+#: SHA-256 of the archive of every published dataset version (the value in its shipped manifest).
+#: A published version whose archive or manifest disagrees is refused on load, in any data folder.
+PUBLISHED: dict[str, str] = {
+    "v0": "e0ca5346ca8af7dbcaa7a9a2240764accc00362236ca4fa1c81485caeb109e57",
+}
+
+#: Environment variable naming the data folder to load from instead of the package's.
+DATA_DIR_ENV = "CONTIROB_DATA_DIR"
+
+_PACKAGE_DATA = Path(__file__).resolve().parent.parent / "data"
+
+
+def package_data_dir() -> Path:
+    """The package's own data folder, holding the published archives (never written to)."""
+    return _PACKAGE_DATA
+
+
 def data_dir() -> Path:
-    """Folder of the shipped dataset archives (inside the package)."""
-    return Path(__file__).resolve().parent.parent / "data"
+    """Folder the loader reads archives from.
+
+    ``$CONTIROB_DATA_DIR`` when set and non-empty (:func:`use_data_dir` sets it for a block),
+    else the package's data folder (:func:`package_data_dir`).
+    """
+    override = os.environ.get(DATA_DIR_ENV)
+    return Path(override).expanduser() if override else _PACKAGE_DATA
+
+
+@contextmanager
+def use_data_dir(path: str | os.PathLike) -> Iterator[Path]:
+    """Load datasets from ``path`` inside the ``with`` block (e.g. a ``--out`` build folder).
+
+    Sets ``$CONTIROB_DATA_DIR`` (so worker processes started in the block read the same folder)
+    and restores its previous value on exit. The cache needs no clearing: it is keyed by folder.
+
+    Yields
+    ------
+    Path
+        The folder.
+    """
+    folder = Path(path).expanduser()
+    previous = os.environ.get(DATA_DIR_ENV)
+    os.environ[DATA_DIR_ENV] = str(folder)
+    try:
+        yield folder
+    finally:
+        if previous is None:
+            os.environ.pop(DATA_DIR_ENV, None)
+        else:
+            os.environ[DATA_DIR_ENV] = previous
+
+
+T = TypeVar("T")
+#: Entries kept by :func:`cached` (least recently used ones are dropped first).
+CACHE_SIZE = 32
+_cache: OrderedDict[tuple, object] = OrderedDict()
+_cache_lock = threading.Lock()
+
+
+def _folder_state(folder: Path) -> tuple:
+    """The folder and (name, size, mtime) of its archives and manifests: part of every cache key."""
+    try:
+        entries = sorted(os.scandir(folder), key=lambda e: e.name)
+    except (FileNotFoundError, NotADirectoryError):
+        return (str(folder),)
+    files = []
+    for entry in entries:
+        if entry.name.startswith("v") and entry.name.endswith((".zip", ".json")):
+            try:
+                st = entry.stat()
+            except FileNotFoundError:
+                continue
+            files.append((entry.name, st.st_size, st.st_mtime_ns))
+    return (str(folder.resolve()), *files)
+
+
+def cached(key: tuple, build: Callable[[], T]) -> T:
+    """``build()``, memoised in the one process-wide dataset cache under ``key``.
+
+    The key is extended by the current :func:`data_dir` and the state of its archives, so a value
+    derived from the datasets is rebuilt whenever the loader would read other data. Values must
+    be immutable (frozen dataclasses of read-only arrays): every caller shares them.
+    """
+    full = (key, _folder_state(data_dir()))
+    with _cache_lock:
+        if full in _cache:
+            _cache.move_to_end(full)
+            return _cache[full]  # type: ignore[return-value]
+    value = build()
+    with _cache_lock:
+        _cache[full] = value
+        _cache.move_to_end(full)
+        while len(_cache) > CACHE_SIZE:
+            _cache.popitem(last=False)
+    return value
+
+
+def clear_cache() -> None:
+    """Empty the dataset cache (:func:`cached`); the next :func:`load` reads the archive again."""
+    with _cache_lock:
+        _cache.clear()
+
+
+def _read_only(value):
+    """``value`` if it is a read-only array, else a read-only view of it (non-arrays pass)."""
+    if isinstance(value, np.ndarray) and value.flags.writeable:
+        value = value.view()
+        value.flags.writeable = False
+    return value
+
+
+def _freeze_fields(obj, names) -> None:
+    for name in names:
+        object.__setattr__(obj, name, _read_only(getattr(obj, name)))
 
 
 @dataclass(frozen=True)
@@ -67,6 +207,9 @@ class Optimum:
     hits: np.ndarray
     starts: np.ndarray
 
+    def __post_init__(self) -> None:
+        _freeze_fields(self, ("fitness", "mse1", "mse2", "coeffs", "hits", "starts"))
+
     @property
     def K(self) -> int:
         """Modes per axis."""
@@ -76,6 +219,8 @@ class Optimum:
 @dataclass(frozen=True)
 class ShapeSet:
     """A set of ideal shapes of one robot and split.
+
+    Every array (also those of ``inputs`` and ``optima``) is read-only; ``np.array(x)`` copies.
 
     Attributes
     ----------
@@ -117,6 +262,11 @@ class ShapeSet:
     optima: dict[int, Optimum] = field(default_factory=dict)
     checksum: str = ""
 
+    def __post_init__(self) -> None:
+        _freeze_fields(self, ("ids", "backbone", "division_points", "tcp"))
+        object.__setattr__(self, "inputs", {k: _read_only(v) for k, v in self.inputs.items()})
+        object.__setattr__(self, "optima", dict(self.optima))
+
     def __len__(self) -> int:
         return int(self.ids.shape[0])
 
@@ -142,7 +292,7 @@ def available() -> list[str]:
 
 
 def manifest(version: str = "v0") -> dict:
-    """The manifest (config, seed, checksum, counts) of a shipped dataset version."""
+    """The manifest (config, seed, checksum, counts) of a dataset version in :func:`data_dir`."""
     return read_manifest(_archive_path(version))
 
 
@@ -157,11 +307,53 @@ def _archive_path(version: str) -> Path:
     return path
 
 
-@lru_cache(maxsize=4)
-def _read(version: str) -> tuple[dict[str, np.ndarray], dict]:
+def _pinned(version: str, path: Path, meta: dict) -> str | None:
+    """The checksum ``path`` must have: the pinned one of a published version, else ``None``.
+
+    Test stand-ins (manifest ``"fake": true``, :mod:`contirob_gym.envs._testing`) are exempt
+    outside the package's data folder.
+    """
+    if version not in PUBLISHED:
+        return None
+    if meta.get("fake") is True and path.parent.resolve() != _PACKAGE_DATA:
+        return None
+    return PUBLISHED[version]
+
+
+def _load_archive(version: str) -> tuple[dict[str, np.ndarray], dict]:
     path = _archive_path(version)
     meta = read_manifest(path)
-    return read_archive(path, meta["sha256"]), meta
+    pinned = _pinned(version, path, meta)
+    if pinned is None:
+        arrays = read_archive(path, meta["sha256"])
+    else:
+        data = path.read_bytes()
+        got = sha256(data)
+        if got != pinned or meta.get("sha256") != pinned:
+            what = (
+                f"the archive has {got}" if got != pinned else f"its manifest says {meta['sha256']}"
+            )
+            raise ChecksumError(
+                f"dataset {version!r} ({path}): checksum mismatch, expected the published sha256 "
+                f"{pinned}, but {what}. A published version cannot be replaced: reinstall the "
+                f"package (or restore {path.name} and {path.with_suffix('.json').name}); to use a "
+                "rebuild, give it another version name in its config, write it with `contirob "
+                "generate-dataset CONFIG --out DIR` and load it with `datasets.use_data_dir(DIR)` "
+                f"or ${DATA_DIR_ENV}=DIR."
+            )
+        arrays = archive_arrays(data)
+    for arr in arrays.values():
+        arr.flags.writeable = False
+    return arrays, meta
+
+
+def _read(version: str) -> tuple[dict[str, np.ndarray], dict]:
+    """The (read-only) arrays and manifest of ``version`` in :func:`data_dir` (cached)."""
+    return cached(("archive", version), lambda: _load_archive(version))
+
+
+# kept for callers of the former lru_cache (use clear_cache)
+_read.cache_clear = clear_cache  # type: ignore[attr-defined]
 
 
 def from_arrays(
@@ -220,7 +412,8 @@ def load(version: str = "v0", split: str = "test", robot: str = "one_segment") -
     ValueError
         Unknown version, split or robot (the message lists what exists).
     ChecksumError
-        The archive does not match its recorded checksum.
+        The archive does not match its recorded checksum or, for a published version
+        (:data:`PUBLISHED`), its pinned one; the message names version and both checksums.
     """
     if split not in SPLITS:
         raise ValueError(f"unknown split {split!r}; valid splits: {list(SPLITS)}")

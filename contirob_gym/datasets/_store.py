@@ -97,8 +97,13 @@ def read_archive(path: Path, expected_sha256: str | None = None) -> dict[str, np
         raise ChecksumError(
             f"{path}: checksum mismatch (expected sha256 {want}, file has {got}); the file is "
             "corrupt or was edited. Rebuild it with `contirob generate-dataset "
-            "configs/dataset_v0.yaml` or reinstall the package."
+            f"configs/dataset_{path.stem}.yaml --out {path.parent}` or reinstall the package."
         )
+    return archive_arrays(data)
+
+
+def archive_arrays(data: bytes) -> dict[str, np.ndarray]:
+    """The arrays of archive bytes ``data`` (no checksum check: see :func:`read_archive`)."""
     out: dict[str, np.ndarray] = {}
     with zipfile.ZipFile(io.BytesIO(data)) as zf:
         for name in zf.namelist():

@@ -14,8 +14,10 @@ the number of workers or on the order shapes finish in:
 4. compute the reference optimum at every ``K`` of the config by multi-start least squares
    (:func:`contirob_gym.optimum.reference_optimum`).
 
-The archive (``contirob_gym/data/{version}.zip``) and its manifest (config, seed, counts,
-SHA-256, build statistics) are written byte-reproducibly.
+The archive (``{out}/{version}.zip``) and its manifest (config, seed, counts, SHA-256, build
+statistics) are written byte-reproducibly. The package's own data folder is never rewritten with a
+published version (:data:`contirob_gym.datasets.PUBLISHED`) nor with a partial ``--limit`` build:
+write those elsewhere with ``--out DIR`` and load them with ``datasets.use_data_dir(DIR)``.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ import numpy as np
 from tqdm import tqdm
 
 from contirob_gym._config_io import ConfigError, check_keys, read_yaml, validate_settings
-from contirob_gym.datasets import ROBOTS, SPLITS, data_dir
+from contirob_gym.datasets import PUBLISHED, ROBOTS, SPLITS, data_dir, package_data_dir
 from contirob_gym.datasets._store import write_archive
 from contirob_gym.kinematics import N_DIVISIONS
 
@@ -309,12 +311,47 @@ def _statistics(config: DatasetConfig, arrays: dict[str, np.ndarray]) -> dict:
     return stats
 
 
+def _same_folder(a: Path, b: Path) -> bool:
+    a, b = Path(a).expanduser(), Path(b).expanduser()
+    try:
+        return a.samefile(b)
+    except OSError:
+        return a.resolve() == b.resolve()
+
+
+def refusal(version: str, out_dir: Path, limit: int | None) -> str | None:
+    """Why writing ``version`` into ``out_dir`` is refused (``None``: it is allowed).
+
+    The package's data folder keeps the published archives it shipped with: no build writes a
+    published version there, and no partial (``--limit``) build writes there at all.
+    """
+    if not _same_folder(out_dir, package_data_dir()):
+        return None
+    if version in PUBLISHED:
+        return (
+            f"refusing to overwrite the published dataset {version!r} in the package data folder "
+            f"{package_data_dir()} (its checksum is pinned: sha256 {PUBLISHED[version]}); write "
+            "the rebuild elsewhere with `--out DIR` (and load it with "
+            "`datasets.use_data_dir(DIR)`), or give a new dataset another version name"
+        )
+    if limit is not None:
+        return (
+            f"refusing to write a partial (--limit {limit}) build of {version!r} into the package "
+            f"data folder {package_data_dir()}; write it elsewhere with `--out DIR`"
+        )
+    return None
+
+
 def main(argv: list[str] | None = None, prog: str = "contirob generate-dataset") -> int:
     """Command-line entry point."""
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     parser.add_argument("config", help="dataset YAML config, e.g. configs/dataset_v0.yaml")
     parser.add_argument(
-        "--out", type=Path, default=None, help="output folder (default: the package data folder)"
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder (default: $CONTIROB_DATA_DIR, else the package data folder, which "
+        "never receives a published version or a --limit build)",
     )
     parser.add_argument(
         "--workers", type=int, default=None, help="worker processes (default: all cores)"
@@ -326,6 +363,14 @@ def main(argv: list[str] | None = None, prog: str = "contirob generate-dataset")
         config = load_config(args.config)
     except ConfigError as exc:
         print(f"{prog}: {exc}", file=sys.stderr)
+        return 2
+    if args.limit is not None and args.limit < 1:
+        print(f"{prog}: --limit must be >= 1, got {args.limit}", file=sys.stderr)
+        return 2
+    out_dir = args.out if args.out is not None else data_dir()
+    why = refusal(config.version, out_dir, args.limit)
+    if why is not None:
+        print(f"{prog}: {why}", file=sys.stderr)
         return 2
     from contirob_gym.physics import one_segment_robot, two_segment_robot
 
@@ -345,7 +390,6 @@ def main(argv: list[str] | None = None, prog: str = "contirob generate-dataset")
         "statistics": _statistics(config, arrays),
         "build": {"seconds": round(elapsed, 1), "workers": args.workers or os.cpu_count()},
     }
-    out_dir = args.out if args.out is not None else data_dir()
     path = out_dir / f"{config.version}.zip"
     digest = write_archive(path, arrays, manifest)
     size = path.stat().st_size / 1e6

@@ -16,7 +16,8 @@ next to the integrator it calls, so that numba's disk cache sees every change).
 
 from __future__ import annotations
 
-import functools
+import sys
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -43,7 +44,9 @@ MAX_TARGET_EXTENT = 1.5
 STARTS = ("zeros", "random")
 RANDOM_START_FRACTION = 0.5
 #: Keys that ``reset(options=...)`` accepts.
-RESET_OPTIONS = ("target_id", "start")
+RESET_OPTIONS = ("target_index", "start")
+#: Deprecated reset option names -> their current names (still accepted, with a warning).
+DEPRECATED_RESET_OPTIONS = {"target_id": "target_index"}
 #: Keys of every ``info`` dict, in order.
 INFO_KEYS = (
     "mse1",
@@ -53,6 +56,7 @@ INFO_KEYS = (
     "optimum",
     "evaluations",
     "is_success",
+    "target_index",
     "target_id",
     "coeffs",
 )
@@ -65,15 +69,20 @@ def obs_size(K: int) -> int:
     return COEFFS_START + 2 * K
 
 
-@functools.lru_cache(maxsize=16)
 def load_targets(task: Task, split: str) -> ShapeSet:
-    """The task's ideal shapes of ``split``, cached per (task, split) for cheap env copies."""
+    """The task's ideal shapes of ``split`` (read-only arrays).
+
+    No cache of its own: dataset archives are cached by :mod:`contirob_gym.datasets` (keyed by
+    data folder), so env copies stay cheap and never see stale or mutated targets.
+    """
     return task.targets(split)
 
 
 def clear_target_cache() -> None:
-    """Forget cached target sets (after a dataset archive changed on disk)."""
-    load_targets.cache_clear()
+    """Empty the dataset cache (:func:`contirob_gym.datasets.clear_cache`)."""
+    from contirob_gym import datasets
+
+    datasets.clear_cache()
 
 
 @dataclass(frozen=True)
@@ -128,7 +137,10 @@ class Batch:
     success : ndarray of bool, shape (n,)
         ``fitness <= threshold`` after the last action.
     target : ndarray of int64, shape (n,)
-        Index of each row's ideal shape in the split.
+        Index of each row's ideal shape in the split (``info["target_index"]``).
+    target_ids : ndarray of object, shape (n_targets,)
+        The split's dataset ids as strings, ``str(shapes.ids[i].item())``
+        (``info["target_id"]``).
     obs : ndarray of float32, shape (n, 54 + 2K)
         Observations (see the env's Observation Space table).
     """
@@ -139,6 +151,7 @@ class Batch:
         self.K = K = config.task.K
         self.length = float(shapes.length)
         self.n_targets = len(shapes)
+        self.target_ids = np.array([str(i) for i in shapes.ids.tolist()], dtype=object)
         self.ideal_points = np.ascontiguousarray(shapes.division_points, dtype=np.float64)
         self.ideal_tcp = np.ascontiguousarray(shapes.tcp, dtype=np.float64)
         if self.ideal_points.shape != (self.n_targets, N_DIVISIONS, 3):
@@ -180,11 +193,11 @@ class Batch:
         self.basis = fused.gauss_basis(self.stride * N_DIVISIONS, K)
 
     # ------------------------------------------------------------------ reset
-    def _target_id(self, value: Any) -> int:
+    def _target_index(self, value: Any) -> int:
         n = self.n_targets
         if isinstance(value, bool) or not isinstance(value, int | np.integer) or not 0 <= value < n:
             raise ValueError(
-                f"options['target_id'] must be an integer in [0, {n - 1}] (the "
+                f"options['target_index'] must be an integer in [0, {n - 1}] (the "
                 f"{self.config.split!r} split of task {self.config.task.name!r} has {n} shapes), "
                 f"got {value!r}"
             )
@@ -222,7 +235,9 @@ class Batch:
         return flat.reshape(2, K)
 
     def reset_row(self, b: int, rng: np.random.Generator, options: dict | None) -> None:
-        """Start a new episode in row ``b``; random draws in the order target, start, reading."""
+        """Start a new episode in row ``b``; random draws in the order target, start, reading.
+
+        ``options`` as returned by :func:`reset_options` (current names only)."""
         opts = {} if options is None else options
         if not isinstance(opts, dict):
             raise ValueError(f"options must be a dict or None, got {type(opts).__name__}")
@@ -231,8 +246,8 @@ class Batch:
             raise ValueError(
                 f"unknown reset option(s) {unknown}; valid options: {list(RESET_OPTIONS)}"
             )
-        tid = opts.get("target_id")
-        tid = int(rng.integers(self.n_targets)) if tid is None else self._target_id(tid)
+        tid = opts.get("target_index")
+        tid = int(rng.integers(self.n_targets)) if tid is None else self._target_index(tid)
         self.coeffs[b] = self._start(opts.get("start", self.config.start), rng)
         self._begin(b, tid)
         if self.noise_scale > 0:
@@ -326,13 +341,15 @@ class Batch:
             "optimum": opt,
             "evaluations": int(self.evals[b]),
             "is_success": bool(self.success[b]),
-            "target_id": int(self.target[b]),
+            "target_index": int(self.target[b]),
+            "target_id": self.target_ids[self.target[b]],
             "coeffs": self.coeffs[b].reshape(-1).copy(),
         }
 
     def infos(self, mask: np.ndarray) -> dict[str, np.ndarray]:
         """Vector-env reset infos: Gymnasium's ``key`` / ``_key`` layout for the rows in ``mask``
-        ``(n,)`` bool; unreported rows hold zeros (the vector step builds its own)."""
+        ``(n,)`` bool; unreported rows hold zeros (``None`` for the string ``target_id``), as in
+        Gymnasium's ``SyncVectorEnv`` (the vector step builds its own)."""
         n = self.evals.shape[0]
         state = self.state
         out: dict[str, np.ndarray] = {}
@@ -345,14 +362,83 @@ class Batch:
             self.evals,
             self.success,
             self.target,
+            self.target_ids[self.target],
             self.coeffs.reshape(n, -1),
         )
         for key, col in zip(INFO_KEYS, columns, strict=True):
-            arr = np.zeros(col.shape, dtype=col.dtype)
+            arr = np.full(col.shape, None) if col.dtype == object else np.zeros_like(col)
             arr[mask] = col[mask]
             out[key] = arr
             out[f"_{key}"] = mask.copy()
         return out
+
+
+def reset_options(options: dict[str, Any] | None) -> dict[str, Any]:
+    """A copy of ``reset(options=...)`` with deprecated names replaced by current ones.
+
+    ``options["target_id"]`` is the old name of ``target_index`` (the index into the split; the
+    dataset's shape id is ``info["target_id"]``): it works the same and warns
+    ``DeprecationWarning``. Other keys are checked by :meth:`Batch.reset_row`.
+    """
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
+    out = dict(options)
+    for old, new in DEPRECATED_RESET_OPTIONS.items():
+        if old not in out:
+            continue
+        if new in out:
+            raise ValueError(
+                f"options {old!r} and {new!r} given together; pass only {new!r} ({old!r} is its "
+                "deprecated name)"
+            )
+        warnings.warn(
+            f"reset option {old!r} is deprecated, use {new!r} (the index of the ideal shape in "
+            f"the split; info[{old!r}] is the dataset's shape id)",
+            DeprecationWarning,
+            stacklevel=_caller_stacklevel(),
+        )
+        out[new] = out.pop(old)
+    return out
+
+
+def _caller_stacklevel() -> int:
+    """``stacklevel`` for a warning raised in a function of this module called by an env: the
+    first frame outside Gymnasium and ``contirob_gym.envs`` (the user's call, through wrappers)."""
+    frame = sys._getframe(2)  # the caller of the function that warns (stacklevel 2)
+    level = 2
+    while frame is not None and frame.f_globals.get("__name__", "").startswith(
+        ("gymnasium.", "contirob_gym.envs.")
+    ):
+        frame = frame.f_back
+        level += 1
+    return level
+
+
+#: Array kinds that actions must not have, and what the error calls them (real kinds "fiu" pass).
+_WRONG_ACTION_KINDS = {
+    "c": "complex numbers (the imaginary part would be dropped)",
+    "O": "an object array",
+    "U": "strings",
+    "S": "byte strings",
+    "b": "booleans",
+    "M": "datetimes",
+    "m": "timedeltas",
+    "V": "structured values",
+}
+
+
+def as_actions(actions: Any, name: str) -> np.ndarray:
+    """``np.asarray(actions)`` if its dtype is a real number kind (float, signed or unsigned
+    integer), else ``ValueError`` naming the kind; nothing is converted or changed before."""
+    a = np.asarray(actions)
+    what = _WRONG_ACTION_KINDS.get(a.dtype.kind)
+    if what is not None:
+        raise ValueError(
+            f"{name} must be real numbers (a float or integer array), got {what} (dtype {a.dtype})"
+        )
+    return a
 
 
 def raise_bad_action(actions: np.ndarray, kind: int, b: int, j: int) -> None:

@@ -42,7 +42,10 @@ class ContinuumFitEnv(gym.Env):
     `(c_x0, ..., c_x{K-1}, c_y0, ..., c_y{K-1})`. After each action the coefficients are clipped to
     the task's box `Task.bounds()` (currently $|c| \le 2\pi$, which contains every reference
     optimum with margin). An action that is not finite, outside `[-1, 1]` or of the wrong shape
-    raises `ValueError`.
+    raises `ValueError`. Actions of any real dtype are accepted and converted exactly to float64
+    (float16/32/64 in either byte order, signed and unsigned integers, lists of numbers); actions
+    of another kind (complex, boolean, string (unicode or bytes) and object arrays) raise
+    `ValueError` naming the kind, and the env is left unchanged.
 
     | Index       | Action                         | Min | Max | Coefficient change |
     |-------------|--------------------------------|-----|-----|--------------------|
@@ -84,18 +87,20 @@ class ContinuumFitEnv(gym.Env):
     noise-free ideal shape. Other `info` keys: `fitness` (true MSE1 + MSE2), `best_fitness`
     (lowest true fitness over this episode's steps; `inf` before the first step), `optimum` (the
     shape's reference optimum at K), `evaluations` (steps charged to the budget; the start shown
-    by `reset` is free), `is_success`, `target_id` (index of the ideal shape in the split) and
-    `coeffs` (the current coefficients, flat, float64).
+    by `reset` is free), `is_success`, `target_index` (int index of the ideal shape in the
+    split), `target_id` (its id in the dataset, `str(env.unwrapped.targets.ids[target_index])`,
+    the id the benchmark records) and `coeffs` (the current coefficients, flat, float64).
 
     ## Starting State
 
     `reset` draws, in this order from the env's generator: the ideal shape uniformly from the
-    split (unless `options["target_id"]` picks one), the start coefficients when
+    split (unless `options["target_index"]` picks one), the start coefficients when
     `start="random"` (uniform in the central half of the box, $|c| \le \pi$ for the default
     box), and the first sensor reading when `sensor_noise > 0`. `start="zeros"` (default) starts
-    from the straight backbone. Reset options: `target_id` (int index into the split) and `start`
-    (`"zeros"`, `"random"` or explicit coefficients of shape `(2K,)` or `(2, K)` inside the box);
-    any other key raises `ValueError` listing the valid ones.
+    from the straight backbone. Reset options: `target_index` (int index into the split) and
+    `start` (`"zeros"`, `"random"` or explicit coefficients of shape `(2K,)` or `(2, K)` inside
+    the box); any other key raises `ValueError` listing the valid ones. The option's former name
+    `target_id` still works the same and warns `DeprecationWarning`.
 
     ## Episode End
 
@@ -126,7 +131,10 @@ class ContinuumFitEnv(gym.Env):
 
     ## Version History
 
-    - v0: initial release.
+    - v0: initial release. Amended in place (dynamics and rewards unchanged): the reset option
+      `target_id` renamed `target_index` (the old name deprecated), `info["target_index"]` added
+      and `info["target_id"]` now the dataset's shape id (it was the index); actions of a
+      non-real kind (complex, boolean, string, object) raise `ValueError`.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -185,7 +193,7 @@ class ContinuumFitEnv(gym.Env):
 
     def step(self, action):
         batch = self._batch
-        a = np.asarray(action)
+        a = _core.as_actions(action, "action")
         if a.shape != self._action_shape:
             raise ValueError(f"action must have shape {self._action_shape}, got shape {a.shape}")
         batch.actions[0] = a
@@ -203,7 +211,7 @@ class ContinuumFitEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         batch = self._batch
-        batch.reset_row(0, self.np_random, options)
+        batch.reset_row(0, self.np_random, _core.reset_options(options))
         batch.advance()
         if self.render_mode == "human":
             self.render()

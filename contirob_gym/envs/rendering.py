@@ -1,7 +1,7 @@
 """Matplotlib 3D frames of a fit in the look of the source paper's figures.
 
 The ideal backbone is drawn light, the model backbone dark, both with their division points
-marked, and the title gives MSE1 and MSE2. matplotlib is imported only when a renderer is made.
+marked, and the title gives MSE1 and MSE2. matplotlib is imported only when a frame is drawn.
 """
 
 from __future__ import annotations
@@ -29,22 +29,37 @@ class ShapeRenderer:
         ``"human"`` shows the figure in a pyplot window and returns ``None``.
     length : float
         Backbone length ``L`` (sets the axes to ``[-L, L]`` around the base).
+
+    Notes
+    -----
+    The figure is made on the first :meth:`draw`. A copy (``copy.deepcopy``, pickle) holds no
+    figure and makes its own on its next draw, so copied envs render like the original.
     """
 
     def __init__(self, mode: str, length: float) -> None:
         self.mode = mode
+        self.length = float(length)
+        self.fig: Any = None  # made on the first draw (and again in a copy)
+
+    # never copy a figure (it would lose its Agg canvas) or the pyplot module
+    def __getstate__(self) -> dict[str, Any]:
+        return {"mode": self.mode, "length": self.length}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(state["mode"], state["length"])
+
+    def _make_figure(self) -> None:
+        length = self.length
         size = (FRAME_SIZE[0] / DPI, FRAME_SIZE[1] / DPI)
-        if mode == "human":
+        if self.mode == "human":
             import matplotlib.pyplot as plt
 
             plt.ion()
-            self._plt = plt
             self.fig = plt.figure(figsize=size, dpi=DPI)
         else:
             from matplotlib.backends.backend_agg import FigureCanvasAgg
             from matplotlib.figure import Figure
 
-            self._plt = None
             self.fig = Figure(figsize=size, dpi=DPI)
             FigureCanvasAgg(self.fig)
         self.ax = ax = self.fig.add_subplot(projection="3d")
@@ -98,6 +113,8 @@ class ShapeRenderer:
         ndarray of uint8, shape (H, W, 3), or None
             The frame in ``"rgb_array"`` mode.
         """
+        if self.fig is None:
+            self._make_figure()
         self._set(self._ideal, ideal_backbone)
         self._set(self._ideal_pts, ideal_points)
         self._set(
@@ -115,14 +132,18 @@ class ShapeRenderer:
             f"MSE1 = {mse1:.3e}   MSE2 = {mse2:.3e}\nevaluations: {evaluations}", fontsize=10
         )
         if self.mode == "human":
+            import matplotlib.pyplot as plt
+
             self.fig.canvas.draw_idle()
-            self._plt.pause(0.001)
+            plt.pause(0.001)
             return None
         self.fig.canvas.draw()
         return np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()
 
     def close(self) -> None:
-        """Release the figure."""
-        if self._plt is not None:
-            self._plt.close(self.fig)
+        """Release the figure (a later draw makes a new one)."""
+        if self.fig is not None and self.mode == "human":
+            import matplotlib.pyplot as plt
+
+            plt.close(self.fig)
         self.fig = None

@@ -47,7 +47,8 @@ class ContinuumFitVectorEnv(VectorEnv):
     Notes
     -----
     ``reset(options=...)`` takes the single env's options, applied to every reset sub-env
-    (``target_id`` may also be a sequence of ``num_envs`` indices), plus Gymnasium's
+    (``target_index`` may also be a sequence of ``num_envs`` indices; its deprecated name
+    ``target_id`` still works and warns ``DeprecationWarning``), plus Gymnasium's
     ``reset_mask``. Infos use Gymnasium's vector layout: one array per key with a ``_key`` mask;
     after a step every sub-env reports every key, and the masks are one shared read-only
     all-true array.
@@ -115,23 +116,23 @@ class ContinuumFitVectorEnv(VectorEnv):
             seeds = list(seed)
             if len(seeds) != n:
                 raise ValueError(f"seed must be None, an int or {n} seeds, got {len(seeds)}")
-        opts = dict(options or {})
+        opts = _core.reset_options(options)  # a copy, with current option names
         mask = opts.pop("reset_mask", None)
         if mask is None:
             mask = np.ones(n, dtype=np.bool_)
         elif not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_ and mask.shape == (n,)):
             raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},)")
-        targets = opts.get("target_id")
+        targets = opts.get("target_index")
         per_env = targets is not None and np.ndim(targets) == 1
         if per_env and len(targets) != n:
             raise ValueError(
-                f"options['target_id'] must be one index or {n} indices, got {len(targets)}"
+                f"options['target_index'] must be one index or {n} indices, got {len(targets)}"
             )
         batch = self._batch
         for i in np.flatnonzero(mask):
             if seeds[i] is not None:
                 self._rngs[i] = seeding.np_random(seeds[i])[0]
-            row_opts = {**opts, "target_id": targets[i]} if per_env else opts
+            row_opts = {**opts, "target_index": targets[i]} if per_env else opts
             batch.reset_row(int(i), self._rng(i), row_opts)
         batch.act[:] = False
         batch.advance()
@@ -142,7 +143,7 @@ class ContinuumFitVectorEnv(VectorEnv):
 
     def step(self, actions):
         batch = self._batch
-        a = np.asarray(actions)
+        a = _core.as_actions(actions, "actions")
         if a.shape != batch.actions.shape:
             raise ValueError(f"actions must have shape {batch.actions.shape}, got shape {a.shape}")
         if a.dtype != np.float32 and a.dtype != np.float64:
@@ -154,7 +155,7 @@ class ContinuumFitVectorEnv(VectorEnv):
         n = self.num_envs
         floats = np.empty((6, n))  # rewards, then the float infos
         flags = np.empty((3, n), dtype=np.bool_)  # terminated, truncated, is_success
-        ints = np.empty((2, n), dtype=np.int64)  # evaluations, target_id
+        ints = np.empty((2, n), dtype=np.int64)  # evaluations, target_index
         coeffs = np.empty((n, 2 * batch.K))
         if batch.n_chunks == 1:
             kind, b, j, pending = fused.vector_step(
@@ -194,7 +195,9 @@ class ContinuumFitVectorEnv(VectorEnv):
             "_evaluations": every,
             "is_success": flags[2],
             "_is_success": every,
-            "target_id": ints[1],
+            "target_index": ints[1],
+            "_target_index": every,
+            "target_id": batch.target_ids[ints[1]],  # the dataset's ids (str, object array)
             "_target_id": every,
             "coeffs": coeffs,
             "_coeffs": every,

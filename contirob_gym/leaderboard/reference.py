@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from contirob_gym import datasets
 from contirob_gym.tasks import get_task
 
 #: Version of the raw-results format and scoring protocol; a file of another protocol is refused.
@@ -108,18 +109,26 @@ def shapes_checksum(shapes) -> str:
     return "synthetic:" + h.hexdigest()
 
 
-@functools.lru_cache(maxsize=8)
 def reference(task: str, split: str) -> Reference:
-    """The :class:`Reference` of a task's split (cached).
+    """The :class:`Reference` of a task's split.
+
+    Memoised in the dataset cache (:func:`contirob_gym.datasets.cached`, keyed by the data
+    folder), not in a cache of its own; ``optimum`` is read-only.
 
     Raises
     ------
     ValueError
         Unknown task or split, or a dataset without an optimum at the task's ``K``.
     """
+    return datasets.cached(("leaderboard.reference", task, split), lambda: _reference(task, split))
+
+
+def _reference(task: str, split: str) -> Reference:
     t = get_task(task)
     shapes = t.targets(split)
     env_id, factor, atol = _env_of_task(task)
+    optimum = np.array(shapes.optimum(t.K).fitness, dtype=np.float64)
+    optimum.flags.writeable = False
     return Reference(
         task=task,
         env_id=env_id,
@@ -128,10 +137,14 @@ def reference(task: str, split: str) -> Reference:
         split=split,
         K=t.K,
         ids=tuple(str(i.item()) for i in shapes.ids),
-        optimum=np.asarray(shapes.optimum(t.K).fitness, dtype=np.float64),
+        optimum=optimum,
         success_factor=factor,
         success_atol=atol,
     )
+
+
+# kept for callers of the former lru_cache (use contirob_gym.datasets.clear_cache)
+reference.cache_clear = datasets.clear_cache  # type: ignore[attr-defined]
 
 
 def first_reaching(curve: list[tuple], threshold: float) -> int | None:

@@ -119,7 +119,7 @@ def _entry(rows: list[dict], scores: list[float | None]) -> Entry:
         ci=iqm_ci(fit) if ok else None,
         ratio=float(np.median(fit / opt)) if ok and np.all(opt > 0) else None,
         score=float(iqm(np.array(sc))) if ok and None not in sc else None,
-        successes=int(np.sum(fit <= ref.success_factor * opt + ref.success_atol)) if ok else 0,
+        successes=int(np.sum(fit <= ref.success_threshold(opt))) if ok else 0,
         evals_2x=float(np.median(e2x)) if ok else None,
         wall_time=float(np.median([rows[i]["wall_time"] for i in ok])) if ok else None,
         learned=bool(first["learned"]),

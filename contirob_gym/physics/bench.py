@@ -130,5 +130,5 @@ def _print_dataset_build_time() -> None:
                 f"dataset {version} build: {n} shapes in {build['seconds']:.0f} s on "
                 f"{build.get('workers', '?')} workers ({n / build['seconds']:.1f} shapes/s; "
                 f"target: at most 900 s), rebuild with `contirob generate-dataset "
-                f"configs/dataset_{version}.yaml`"
+                f"configs/dataset_{version}.yaml --out DIR`"
             )

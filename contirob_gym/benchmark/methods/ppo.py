@@ -9,15 +9,22 @@ Evaluation is a trial of the shared runner (:func:`contirob_gym.benchmark.runner
 runner makes the env for the trial's target, the agent acts deterministically, and after every env
 step the runner evaluates the env's coefficients through the trial's counted problem, so one env
 step is one counted evaluation and the budget ends the episode.
+
+Loading a model changes no process-wide state. Torch's intra-op thread count is set only while
+the policy is measured or trained, by :func:`torch_threads`, which restores it afterwards: one
+thread for each action of an evaluation trial (one observation at a time: more threads only
+contend between the runner's workers), ``train.torch_threads`` while training.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import functools
 import hashlib
 import json
 import time
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -26,6 +33,24 @@ import numpy as np
 from contirob_gym.benchmark.protocol import Optimizer, register
 
 ENV_ID = "ContinuumFit-v0"
+#: Torch threads while a trial evaluates the policy (one observation per forward pass).
+EVAL_TORCH_THREADS = 1
+
+
+@contextlib.contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """Run the block with ``torch.set_num_threads(n)``, restoring the previous count after it
+    (also when it raises)."""
+    import torch
+
+    if isinstance(n, bool) or int(n) < 1:
+        raise ValueError(f"torch threads must be a positive integer, got {n!r}")
+    previous = torch.get_num_threads()
+    torch.set_num_threads(int(n))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
 
 
 def file_sha256(path: Path) -> str:
@@ -87,10 +112,8 @@ class PPOTrainSettings:
 
 @functools.lru_cache(maxsize=4)
 def _load_model(path: str, sha256: str):
-    import torch
+    """The model at ``path`` (cached per path and hash); sets no process-wide state."""
     from stable_baselines3 import PPO
-
-    torch.set_num_threads(1)  # one observation at a time: threads only contend between workers
 
     if file_sha256(Path(path)) != sha256:
         raise ValueError(f"model file {path} changed since the config was loaded")
@@ -149,8 +172,10 @@ class PPOAgent(Optimizer):
                 "start": self.settings.start}  # fmt: skip
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """The policy's action for one observation."""
-        action, _ = self._model.predict(obs, deterministic=self.settings.deterministic)
+        """The policy's action for one observation (computed on :data:`EVAL_TORCH_THREADS`
+        torch threads; the caller's thread count is restored before returning)."""
+        with torch_threads(EVAL_TORCH_THREADS):
+            action, _ = self._model.predict(obs, deterministic=self.settings.deterministic)
         return action
 
     def ask(self):  # a policy is driven in the env, never by ask/tell
@@ -161,9 +186,16 @@ class PPOAgent(Optimizer):
 
 
 def train(entry, config_path: Path, timesteps: int | None = None, progress: bool = True) -> dict:
-    """Train PPO on the train split of ``entry.settings["task"]``; returns the written paths."""
+    """Train PPO on the train split of ``entry.settings["task"]``; returns the written paths.
+
+    Torch runs with ``train.torch_threads`` threads meanwhile (the caller's count is restored).
+    """
+    with torch_threads(PPOTrainSettings(**entry.train).torch_threads):
+        return _train(entry, config_path, timesteps, progress)
+
+
+def _train(entry, config_path: Path, timesteps: int | None, progress: bool) -> dict:
     import gymnasium as gym
-    import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
@@ -177,7 +209,6 @@ def train(entry, config_path: Path, timesteps: int | None = None, progress: bool
     model_path = Path(s.model)
     curve_path = model_path.with_name(model_path.name.removesuffix(".zip") + ".training.csv")
     cost_path = curve_path.with_suffix("").with_suffix(".training.json")
-    torch.set_num_threads(t.torch_threads)
     env_kwargs = {"task": s.task, "split": "train", "max_step": s.max_step, "start": s.start}
     gym.spec(ENV_ID)  # fail early if the env is not registered
     venv = make_vec_env(ENV_ID, n_envs=t.n_envs, seed=t.seed, env_kwargs=env_kwargs)
