@@ -345,13 +345,7 @@ def test_unknown_variant_keyword_fails_at_make_with_the_valid_names():
         ContinuumFitEnv(task="synthetic", render_mode="ansi")
 
 
-def test_missing_dataset_fails_with_how_to_build_it(tmp_path, monkeypatch):
-    monkeypatch.setattr(datasets, "data_dir", lambda: tmp_path)  # an install without v0
-    datasets._read.cache_clear()
-    _core.clear_target_cache()
-    try:
+def test_missing_dataset_fails_with_how_to_build_it(tmp_path):
+    with datasets.use_data_dir(tmp_path):  # an install without v0
         with pytest.raises(ValueError, match=r"unknown dataset version 'v0'.*generate-dataset"):
             gym.make("ContinuumFit-v0")
-    finally:
-        datasets._read.cache_clear()
-        _core.clear_target_cache()

@@ -13,6 +13,7 @@ from gymnasium.vector import SyncVectorEnv
 
 import contirob_gym  # noqa: F401
 from contirob_gym.envs import _core
+from contirob_gym.envs._testing import assert_same
 
 COPIES = {
     "deepcopy": copy.deepcopy,
@@ -21,18 +22,7 @@ COPIES = {
 
 
 def _assert_same(a, b, what):
-    if isinstance(a, dict):
-        assert list(a) == list(b), what
-        for key in a:
-            _assert_same(a[key], b[key], f"{what}[{key!r}]")
-    elif isinstance(a, tuple):
-        assert isinstance(b, tuple) and len(a) == len(b), what
-        for i, (x, y) in enumerate(zip(a, b, strict=True)):
-            _assert_same(x, y, f"{what}[{i}]")
-    else:
-        a, b = np.asarray(a), np.asarray(b)
-        assert a.dtype == b.dtype and a.shape == b.shape, (what, a.dtype, b.dtype)
-        assert np.array_equal(a, b), what
+    assert_same(a, b, what, ordered=True)
 
 
 # ----------------------------------------------------------------------------- 1. copies render

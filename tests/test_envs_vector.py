@@ -8,21 +8,11 @@ import pytest
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from contirob_gym.envs import ENV_IDS, ContinuumFitVectorEnv, _core
+from contirob_gym.envs._testing import assert_same
 
 
 def _assert_same(a, b, what):
-    if isinstance(a, dict):
-        assert sorted(a) == sorted(b), what
-        for key in a:
-            _assert_same(a[key], b[key], f"{what}[{key!r}]")
-    elif isinstance(a, tuple):
-        assert isinstance(b, tuple) and len(a) == len(b), what
-        for i, (x, y) in enumerate(zip(a, b, strict=True)):
-            _assert_same(x, y, f"{what}[{i}]")
-    else:
-        a, b = np.asarray(a), np.asarray(b)
-        assert a.dtype == b.dtype and a.shape == b.shape, (what, a.dtype, b.dtype)
-        assert np.array_equal(a, b), what
+    assert_same(a, b, what)
 
 
 def _compare(env_id, num_envs, n_steps, seed, **kwargs):

@@ -294,20 +294,14 @@ def test_the_same_trial_in_two_files_counts_once_and_must_agree(board):
 
 
 @pytest.fixture
-def fake_v0(tmp_path, monkeypatch):
+def fake_v0(tmp_path):
     """A small fake v0 archive in place of the shipped dataset (never the package's folder)."""
     from contirob_gym import datasets
-    from contirob_gym.benchmark import runner
     from contirob_gym.envs._testing import write_fake_dataset
 
     write_fake_dataset(tmp_path / "data")
-    monkeypatch.setattr(datasets, "data_dir", lambda: tmp_path / "data")
-    caches = (datasets._read, runner._targets, reference)
-    for c in caches:
-        c.cache_clear()
-    yield tmp_path
-    for c in caches:
-        c.cache_clear()
+    with datasets.use_data_dir(tmp_path / "data"):
+        yield tmp_path
 
 
 def test_paper_task_ratios_scores_and_success_against_the_dataset(fake_v0):

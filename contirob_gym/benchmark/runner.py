@@ -156,16 +156,6 @@ def _targets(task_name: str, split: str):
     return get_task(task_name).targets(split)
 
 
-def _clear_cache() -> None:
-    from contirob_gym import datasets
-
-    datasets.clear_cache()
-
-
-# kept for callers of the former lru_cache (use contirob_gym.datasets.clear_cache)
-_targets.cache_clear = _clear_cache  # type: ignore[attr-defined]
-
-
 def make_problem(spec: TrialSpec) -> tuple[ShapeFitProblem, float]:
     """The trial's problem and its reference optimum (``MSE1 + MSE2``)."""
     task = get_task(spec.task)

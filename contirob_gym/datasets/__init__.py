@@ -352,10 +352,6 @@ def _read(version: str) -> tuple[dict[str, np.ndarray], dict]:
     return cached(("archive", version), lambda: _load_archive(version))
 
 
-# kept for callers of the former lru_cache (use clear_cache)
-_read.cache_clear = clear_cache  # type: ignore[attr-defined]
-
-
 def from_arrays(
     arrays: dict[str, np.ndarray], meta: dict, version: str, split: str, robot: str
 ) -> ShapeSet:

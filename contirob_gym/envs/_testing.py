@@ -78,3 +78,20 @@ def write_fake_dataset(folder: Path, version: str = "v0", seed: int = 0) -> Path
     manifest = {**meta, "version": version, "sha256": sha256(data), "file": path.name}
     path.with_suffix(".json").write_text(json.dumps(manifest, indent=2, sort_keys=True))
     return path
+
+
+def assert_same(a, b, what: str, *, ordered: bool = False) -> None:
+    """Assert that two step/reset outputs are identical: same keys (in the same order when
+    ``ordered``), tuple lengths, dtypes, shapes and bits (NaN-free arrays)."""
+    if isinstance(a, dict):
+        assert (list(a) == list(b)) if ordered else (sorted(a) == sorted(b)), what
+        for key in a:
+            assert_same(a[key], b[key], f"{what}[{key!r}]", ordered=ordered)
+    elif isinstance(a, tuple):
+        assert isinstance(b, tuple) and len(a) == len(b), what
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            assert_same(x, y, f"{what}[{i}]", ordered=ordered)
+    else:
+        a, b = np.asarray(a), np.asarray(b)
+        assert a.dtype == b.dtype and a.shape == b.shape, (what, a.dtype, b.dtype)
+        assert np.array_equal(a, b), what

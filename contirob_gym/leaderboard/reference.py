@@ -143,10 +143,6 @@ def _reference(task: str, split: str) -> Reference:
     )
 
 
-# kept for callers of the former lru_cache (use contirob_gym.datasets.clear_cache)
-reference.cache_clear = datasets.clear_cache  # type: ignore[attr-defined]
-
-
 def first_reaching(curve: list[tuple], threshold: float) -> int | None:
     """First evaluation whose best-so-far fitness is ``<= threshold`` (``None``: never).
 
