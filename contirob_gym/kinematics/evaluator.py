@@ -30,6 +30,7 @@ from contirob_gym.kinematics import (
     _division_grid,
     _kernels,
     check_array,
+    division_poses,
 )
 
 #: Length of the residual vector: 8 division points x 3 coordinates, then the 3 TCP components.
@@ -196,11 +197,7 @@ def evaluate(
             coeffs, length, N_DIVISIONS, n_segments, K=K
         )
     else:
-        c, length, per, total = _division_grid(coeffs, length, N_DIVISIONS, n_segments, K)
-        flat = np.ascontiguousarray(c.reshape(-1, 2, c.shape[-1]))
-        p, r = _kernels.integrate(flat, length, total, per)
-        points = p[:, 1:].reshape(*c.shape[:-2], N_DIVISIONS, 3)
-        tcp = r[:, -1, :, 2].reshape(*c.shape[:-2], 3)
+        points, tcp = division_poses(coeffs, length, N_DIVISIONS, n_segments, K=K)
     d = np.broadcast_arrays(points, q)[0] - q
     d_t = np.broadcast_arrays(tcp, t_ideal)[0] - t_ideal
     flat_d = d.reshape(*d.shape[:-2], 3 * N_DIVISIONS)
