@@ -122,7 +122,6 @@ def _mask(mask, batch_shape: tuple[int, ...]) -> np.ndarray:
 def _run(x, q, t, w, length, total, per, budget, ftol, xtol):
     n = x.shape[0]
     out_f = np.empty(n)
-    out_r = np.empty((n, 3 * N_DIVISIONS + 3))
     out_e = np.empty(n, dtype=np.int64)
     out_i = np.empty(n, dtype=np.int64)
     out_c = np.empty(n, dtype=np.bool_)
@@ -130,7 +129,7 @@ def _run(x, q, t, w, length, total, per, budget, ftol, xtol):
     _kernels._lm_solve(
         x, q, t, w, length, total, per, _kernels.gauss_basis(total, K),
         _kernels.magnus_basis(total, K), int(budget), int(JACOBIAN_COST), float(ftol),
-        float(xtol), out_f, out_r, out_e, out_i, out_c,
+        float(xtol), out_f, out_e, out_i, out_c,
     )  # fmt: skip
     return out_f, out_e, out_i, out_c
 

@@ -780,7 +780,7 @@ def _cholesky_solve(a, b, n):
 @numba.njit(cache=True)
 def _lm_block(
     lo, x, q, t, w, length, n_segments, stride, basis, wbasis, max_evals, jac_cost,
-    ftol, xtol, out_f, out_r, out_evals, out_iters, out_conv,
+    ftol, xtol, out_f, out_evals, out_iters, out_conv,
 ):  # fmt: skip
     """Levenberg-Marquardt (Marquardt's diagonal scaling, Nielsen's damping updates reduced to
     x1/3 on success and x4 on failure) for the :data:`_LANES` shapes from row ``lo``, in lockstep;
@@ -932,18 +932,9 @@ def _lm_block(
                 if lam[j] > 1e20:
                     active[j] = False
                     conv[j] = True
-    # final residuals at the accepted points (already evaluated: recompute without counting)
-    for j in range(width):
-        for i in range(n_modes):
-            cx[i, j] = xs[j, i]
-            cy[i, j] = xs[j, n_modes + i]
-    _fwd_block(0, cx, cy, length, n_segments, stride, basis, p_, r_)
-    _lm_residuals(width, n_par, n_div, p_, r_, dp, dt, q, t, w, lo, res, none)
     for j in range(width):
         for c in range(n_par):
             x[lo + j, c] = xs[j, c]
-        for m in range(n_res):
-            out_r[lo + j, m] = res[m, j]
         out_f[lo + j] = f[j]
         out_evals[lo + j] = evals[j]
         out_iters[lo + j] = iters[j]
@@ -953,7 +944,7 @@ def _lm_block(
 @numba.njit(cache=True)
 def _lm_solve(
     x, q, t, w, length, n_segments, stride, basis, wbasis, max_evals, jac_cost, ftol, xtol,
-    out_f, out_r, out_evals, out_iters, out_conv,
+    out_f, out_evals, out_iters, out_conv,
 ):  # fmt: skip
     """Batched Levenberg-Marquardt from the starts ``x (B, 2K)`` (overwritten by the solutions).
 
@@ -965,7 +956,7 @@ def _lm_solve(
     while lo + _LANES <= n_batch:
         _lm_block(
             lo, x, q, t, w, length, n_segments, stride, basis, wbasis, max_evals, jac_cost,
-            ftol, xtol, out_f, out_r, out_evals, out_iters, out_conv,
+            ftol, xtol, out_f, out_evals, out_iters, out_conv,
         )  # fmt: skip
         lo += _LANES
     rem = n_batch - lo
@@ -975,19 +966,17 @@ def _lm_solve(
             idx[j] = lo + min(j, rem - 1)
         xp = np.ascontiguousarray(x[idx])
         fp = np.empty(_LANES)
-        rp = np.empty((_LANES, out_r.shape[1]))
         ep = np.empty(_LANES, dtype=np.int64)
         ip = np.empty(_LANES, dtype=np.int64)
         cp = np.empty(_LANES, dtype=np.bool_)
         _lm_block(
             0, xp, np.ascontiguousarray(q[idx]), np.ascontiguousarray(t[idx]),
             np.ascontiguousarray(w[idx]), length, n_segments, stride, basis, wbasis, max_evals,
-            jac_cost, ftol, xtol, fp, rp, ep, ip, cp,
+            jac_cost, ftol, xtol, fp, ep, ip, cp,
         )  # fmt: skip
         for j in range(rem):
             x[lo + j] = xp[j]
             out_f[lo + j] = fp[j]
-            out_r[lo + j] = rp[j]
             out_evals[lo + j] = ep[j]
             out_iters[lo + j] = ip[j]
             out_conv[lo + j] = cp[j]
