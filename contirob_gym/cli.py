@@ -49,6 +49,18 @@ COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
         "contirob_gym.benchmark.cli:train_ppo_main",
         "Train the PPO agent on the train split from a method config.",
     ),
+    ("train", "regressor"): (
+        "contirob_gym.benchmark.methods.amortised:main",
+        "Train the supervised coefficient regressor (one model per training seed).",
+    ),
+    ("tune",): (
+        "contirob_gym.benchmark.tuning:main",
+        "Tune a method's settings on the val split with seeded Optuna TPE (study stored).",
+    ),
+    ("tune-ppo",): (
+        "contirob_gym.benchmark.methods.ppo:tune_main",
+        "Tune PPO's main training knobs on val with short trainings (Optuna TPE).",
+    ),
     ("leaderboard",): (
         "contirob_gym.leaderboard:main",
         "Regenerate the leaderboard tables from the committed raw results.",

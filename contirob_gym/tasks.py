@@ -1,24 +1,74 @@
-"""Shape-identification tasks: which ideal shapes, which ``K``, which coefficient bounds.
+"""Shape-identification tasks: the ideal shapes, ``K``, the coefficient box and what is sensed.
 
-One place that the environment (:mod:`contirob_gym.envs`) and the shared runner
+One place that the environments (:mod:`contirob_gym.envs`) and the shared runner
 (:mod:`contirob_gym.benchmark`) both read, so an env episode and a black-box trial on the same task
 see the same targets, the same bounds and the same reference optima.
+
+Tasks are scoped by benchmark protocol (DESIGN.md section 5):
+
+- protocol 2 (:data:`TASKS`, the default) searches a *physical* box by default, derived from the
+  ``train`` split's reference optima by :func:`physical_half_width`; the ``-wide`` variants keep
+  the box ``|c| <= 2 pi``, which creates the landscape's local minima;
+- protocol 1 (:data:`TASKS_V1`) is the published v0 leaderboard's: every task in the wide box.
+  The ``-v0`` environments use these, so their behaviour never changes in place.
+
+The physical box rule: per coordinate ``j``, the half-width is ``1.5 max_i |c*_ij|`` over the
+``train`` optima ``c*``, rounded up to two significant digits and capped at ``2 pi``. Every
+``val``/``test`` optimum lies inside ``1/1.2`` of it (tested).
 """
 
 from __future__ import annotations
 
+import math
 import zlib
 from dataclasses import dataclass
 
 import numpy as np
 
-from contirob_gym.datasets import SPLITS, ShapeSet, load, synthetic
+from contirob_gym.datasets import SPLITS, ShapeSet, cached, load, synthetic
 
-#: Default half-width of the coefficient box, radians: every reference optimum of the shipped
-#: datasets lies inside it with margin (checked by the tests).
-DEFAULT_BOUND = 2.0 * np.pi
+#: Half-width of the wide coefficient box, radians (protocol 1's box, and the ``-wide`` tasks').
+WIDE_BOUND = 2.0 * np.pi
+#: Deprecated alias of :data:`WIDE_BOUND`.
+DEFAULT_BOUND = WIDE_BOUND
+#: Safety factor of the physical box over the largest ``train`` optimum of each coordinate.
+BOX_FACTOR = 1.5
+#: Margin the tests require: every val/test optimum lies within ``half_width / BOX_MARGIN``.
+BOX_MARGIN = 1.2
 #: Split sizes of the synthetic task (the same as dataset v0's per robot).
 SYNTHETIC_SIZES = {"train": 2000, "val": 200, "test": 200}
+#: Box kinds.
+BOXES = ("physical", "wide")
+#: Benchmark protocol versions.
+PROTOCOLS = (1, 2)
+
+
+def _round_up(x: float, digits: int = 2) -> float:
+    """``x > 0`` rounded up to ``digits`` significant digits."""
+    if x <= 0:
+        raise ValueError(f"expected a positive number, got {x}")
+    scale = 10.0 ** (math.floor(math.log10(x)) - digits + 1)
+    return float(round(math.ceil(round(x / scale, 9)) * scale, 12))
+
+
+def physical_half_width(train_optima: np.ndarray) -> np.ndarray:
+    """The physical box rule: ``min(2 pi, round_up(1.5 max_i |c*_ij|))`` per coordinate.
+
+    Parameters
+    ----------
+    train_optima : ndarray, shape (n, 2K)
+        Reference-optimum coefficients of the ``train`` split (flat layout).
+
+    Returns
+    -------
+    ndarray, shape (2K,)
+        Half-widths of the box, radians.
+    """
+    c = np.asarray(train_optima, dtype=np.float64)
+    if c.ndim != 2 or c.shape[0] == 0:
+        raise ValueError(f"train_optima must have shape (n, 2K) with n > 0, got {c.shape}")
+    peak = np.abs(c).max(axis=0)
+    return np.array([min(WIDE_BOUND, _round_up(max(BOX_FACTOR * p, 1e-3))) for p in peak])
 
 
 @dataclass(frozen=True)
@@ -28,7 +78,7 @@ class Task:
     Attributes
     ----------
     name : str
-        Task name (``"paper"``, ``"synthetic"``, ``"s-shape"``).
+        Task name (``"paper"``, ``"s-shape"``, ``"noisy"``, ``"synthetic"``, ``"paper-wide"``, ...).
     dataset : str
         Dataset version (``"v0"``) or ``"synthetic"``.
     robot : str
@@ -36,47 +86,125 @@ class Task:
     K : int
         Chebyshev modes per axis of the fitted model.
     bound : float
-        Coefficients are searched in the box ``[-bound, bound]^(2K)``.
+        Half-width of the wide box (used when ``box == "wide"``), radians.
+    box : str
+        ``"wide"`` (``[-bound, bound]^(2K)``) or ``"physical"`` (:func:`physical_half_width` of
+        the train optima).
+    sensor_noise : float
+        Standard deviation of the sensed division points, units of ``L`` (0: noise-free). Methods
+        see one fixed reading per target (:meth:`reading`); trials are scored against the truth.
+    protocol : int
+        Benchmark protocol the task belongs to.
     """
 
     name: str
     dataset: str
     robot: str
     K: int
-    bound: float = DEFAULT_BOUND
+    bound: float = WIDE_BOUND
+    box: str = "wide"
+    sensor_noise: float = 0.0
+    protocol: int = 2
+
+    def __post_init__(self) -> None:
+        if self.box not in BOXES:
+            raise ValueError(f"box must be one of {BOXES}, got {self.box!r}")
+        if not 0.0 <= self.sensor_noise <= 0.05:
+            raise ValueError(f"sensor_noise must be in [0, 0.05], got {self.sensor_noise!r}")
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper coefficient bounds, each of shape ``(2K,)`` (flat layout)."""
-        hi = np.full(2 * self.K, float(self.bound))
+        if self.box == "wide":
+            hi = np.full(2 * self.K, float(self.bound))
+        else:
+            hi = _physical_box(self.dataset, self.robot, self.K).copy()
         return -hi, hi
 
     def targets(self, split: str = "test") -> ShapeSet:
         """The task's ideal shapes of ``split``, with their reference optima at ``K``.
 
-        Synthetic targets are regenerated deterministically from the task name and split.
+        Synthetic targets are regenerated deterministically from the dataset and split (a task
+        and its ``-wide`` variant share them).
         """
         if split not in SPLITS:
             raise ValueError(f"unknown split {split!r}; valid splits: {list(SPLITS)}")
-        if self.dataset == "synthetic":
-            seed = zlib.crc32(f"{self.name}/{split}".encode())
-            rng = np.random.default_rng(np.random.SeedSequence(seed))
-            return synthetic(SYNTHETIC_SIZES[split], self.K, rng=rng)
-        shapes = load(self.dataset, split=split, robot=self.robot)
-        shapes.optimum(self.K)  # fail early when the optimum at K is missing
-        return shapes
+        return _targets(self.dataset, self.robot, self.K, split)
+
+    def reading(self, split: str, index: int) -> np.ndarray:
+        """What a method senses of target ``index``: its division points, shape ``(8, 3)``.
+
+        The ideal points plus ``N(0, (sensor_noise L)^2)`` noise, one fixed draw per target
+        (seeded by ``crc32("<task>/<split>/<target id>")``), so every method sees the same
+        reading; the ideal points themselves when the task is noise-free.
+        """
+        shapes = self.targets(split)
+        points = np.array(shapes.division_points[index], dtype=np.float64)
+        if self.sensor_noise == 0.0:
+            return points
+        tid = str(shapes.ids[index].item())
+        rng = np.random.default_rng(zlib.crc32(f"{self.name}/{split}/{tid}".encode()))
+        return points + self.sensor_noise * shapes.length * rng.standard_normal(points.shape)
 
 
-#: Registered tasks, by name.
+def _targets(dataset: str, robot: str, K: int, split: str) -> ShapeSet:
+    if dataset == "synthetic":
+        # the seed string is protocol 1's task name, so the shapes are those of the v0 envs
+        seed = zlib.crc32(f"synthetic/{split}".encode())
+        rng = np.random.default_rng(np.random.SeedSequence(seed))
+        return synthetic(SYNTHETIC_SIZES[split], K, rng=rng)
+    shapes = load(dataset, split=split, robot=robot)
+    shapes.optimum(K)  # fail early when the optimum at K is missing
+    return shapes
+
+
+def _physical_box(dataset: str, robot: str, K: int) -> np.ndarray:
+    """The physical half-widths, memoised in the one dataset cache (read-only)."""
+    return cached(("tasks.physical_box", dataset, robot, K), lambda: _build_box(dataset, robot, K))
+
+
+def _build_box(dataset: str, robot: str, K: int) -> np.ndarray:
+    coeffs = np.asarray(_targets(dataset, robot, K, "train").optimum(K).coeffs)
+    half = physical_half_width(coeffs.reshape(coeffs.shape[0], -1))
+    half.flags.writeable = False
+    return half
+
+
+def _v2(name: str, dataset: str, robot: str, K: int, **kw) -> dict[str, Task]:
+    return {
+        name: Task(name, dataset, robot, K, box="physical", **kw),
+        f"{name}-wide": Task(f"{name}-wide", dataset, robot, K, box="wide", **kw),
+    }
+
+
+#: Protocol 2's tasks (the default), by name: each in the physical box, with a ``-wide`` variant.
 TASKS: dict[str, Task] = {
-    "paper": Task("paper", "v0", "one_segment", 3),
-    "synthetic": Task("synthetic", "synthetic", "model", 3),
-    "s-shape": Task("s-shape", "v0", "two_segment", 5),
+    **_v2("paper", "v0", "one_segment", 3),
+    **_v2("s-shape", "v0", "two_segment", 5),
+    **_v2("noisy", "v0", "one_segment", 3, sensor_noise=0.01),
+    **_v2("synthetic", "synthetic", "model", 3),
+}
+
+#: Protocol 1's tasks (the published v0 leaderboard and the ``-v0`` envs): the wide box.
+TASKS_V1: dict[str, Task] = {
+    "paper": Task("paper", "v0", "one_segment", 3, protocol=1),
+    "synthetic": Task("synthetic", "synthetic", "model", 3, protocol=1),
+    "s-shape": Task("s-shape", "v0", "two_segment", 5, protocol=1),
 }
 
 
-def get_task(name: str) -> Task:
+def tasks(protocol: int = 2) -> dict[str, Task]:
+    """The task registry of a benchmark protocol."""
+    if protocol not in PROTOCOLS:
+        raise ValueError(f"unknown protocol {protocol!r}; valid protocols: {list(PROTOCOLS)}")
+    return TASKS if protocol == 2 else TASKS_V1
+
+
+def get_task(name: str, protocol: int = 2) -> Task:
     """Look up a registered task by name (``ValueError`` listing the valid names)."""
+    registry = tasks(protocol)
     try:
-        return TASKS[name]
+        return registry[name]
     except KeyError:
-        raise ValueError(f"unknown task {name!r}; valid tasks: {sorted(TASKS)}") from None
+        raise ValueError(
+            f"unknown task {name!r}; valid tasks (protocol {protocol}): {sorted(registry)}"
+        ) from None

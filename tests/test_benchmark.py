@@ -297,10 +297,10 @@ def test_shipped_benchmark_configs_load(name):
     if name == "paper":
         assert config.targets == "all" and config.repeats == 5 and config.split == "test"
         in_paper = {m.method for m in config.methods}
-        # the published v0 leaderboard (protocol v1) predates the gradient class of protocol v2
-        later = {n for n, info in REGISTRY.items() if info.cls.information == "gradient"}
-        assert later == {"gauss-newton", "adam", "lbfgs"}
-        assert set(REGISTRY) - later == in_paper
+        # the published v0 leaderboard (protocol 1): its methods, frozen with it
+        assert config.protocol == 1
+        assert in_paper == {"random", "nsga2-paper", "nsga2", "cmaes", "nelder-mead",
+                            "differential-evolution", "least-squares", "ppo"}  # fmt: skip
 
 
 # --- store, resume, failures, executors ----------------------------------------------------------

@@ -36,8 +36,10 @@ def shipped_v0():
 
 def test_every_dataset_task_is_covered():
     assert {"paper", "s-shape"} <= set(V0_TASKS)
-    env_tasks = {kw["task"] for kw in VARIANTS.values() if "task" in kw}
-    assert set(V0_TASKS) <= env_tasks  # the envs' tasks, whose box these are
+    env_tasks = {kw["task"] if isinstance(kw["task"], str) else kw["task"].name
+                 for kw in VARIANTS.values() if "task" in kw}  # fmt: skip
+    # the envs' tasks, whose box these are (a -wide variant shares its task's shapes)
+    assert {name.removesuffix("-wide") for name in V0_TASKS} <= env_tasks
 
 
 @pytest.mark.parametrize("split", ["val", "test"])

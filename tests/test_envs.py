@@ -18,7 +18,6 @@ import contirob_gym.datasets as datasets
 from contirob_gym.envs import ENV_IDS, VARIANTS, ContinuumFitEnv, _core
 from contirob_gym.envs._testing import FAKE_ROBOTS
 from contirob_gym.metrics import evaluate_coefficients
-from contirob_gym.tasks import get_task
 
 HAVE_V0 = (datasets.data_dir() / "v0.zip").exists()
 needs_v0 = pytest.mark.skipif(not HAVE_V0, reason="dataset v0 not built")
@@ -177,9 +176,7 @@ def test_reward_is_minus_the_info_terms_and_matches_the_metrics(env_id, fake_v0)
         assert info["optimum"] == shapes.optimum(inner.K).fitness[tid]
         assert info["best_fitness"] <= info["fitness"]
         np.testing.assert_allclose(obs[48:51], tcp, atol=1e-7)
-        np.testing.assert_allclose(
-            obs[54:], info["coeffs"] / get_task(inner.config.task.name).bound
-        )
+        np.testing.assert_allclose(obs[54:], info["coeffs"] / inner.config.task.bounds()[1])
         if inner.config.sensor_noise == 0:
             assert info["fitness"] == info["mse1"] + info["mse2"]
             np.testing.assert_allclose(obs[:24], ideal.reshape(-1) / L, atol=1e-7)

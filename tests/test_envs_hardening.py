@@ -260,11 +260,12 @@ def test_runner_drives_policies_with_the_target_index_option(fake_v0):
         label="t", method="t", settings={}, task="paper", split="val", target_index=2,
         target_id=str(shapes.ids[2].item()), repeat=0, budget=4, entropy=(0,), config_hash="t",
     )  # fmt: skip
-    problem, _ = runner.make_problem(spec)
+    problem, _, _ = runner.make_problem(spec)
     counted = CountedProblem(problem, spec.budget)
     agent = Agent()
     with warnings.catch_warnings():
         warnings.simplefilter("error", DeprecationWarning)
+        warnings.filterwarnings("ignore", message=".*out of date.*")  # gymnasium: -v1 exists
         runner._drive_policy(agent, counted, spec, np.random.SeedSequence(0))
     assert counted.used == 4 and len(agent.seen) == 4
     ideal = shapes.division_points[2].reshape(-1) / shapes.length

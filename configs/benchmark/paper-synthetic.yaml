@@ -3,6 +3,7 @@
 name: paper-synthetic
 description: the paper protocol on the synthetic task (every test shape, budget 200, 5 seeds)
 task: synthetic
+protocol: 1
 split: test
 targets: all
 repeats: 5

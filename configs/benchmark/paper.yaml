@@ -3,6 +3,7 @@
 name: paper
 description: every method on every v0 test shape at the paper's budget of 200 evaluations
 task: paper
+protocol: 1
 split: test
 targets: all
 repeats: 5

@@ -21,6 +21,9 @@ from contirob_gym.benchmark.run import run_benchmark
 from contirob_gym.benchmark.runner import TrialResult, TrialSpec, plan_trials, run_trial
 from contirob_gym.benchmark.store import RunStore
 
+# the method adapters register themselves on import: the registry is full once this package is
+from contirob_gym.benchmark import methods  # noqa: F401  isort: skip
+
 __all__ = [
     "REGISTRY",
     "BenchmarkConfig",

@@ -8,7 +8,9 @@ A benchmark config (``configs/benchmark/*.yaml``)::
     targets: 10            # first n targets, "all", or a list of indices
     repeats: 2             # seeds per (method, target)
     seed: 0                # run seed
-    budget: 200            # evaluations per trial
+    protocol: 2            # benchmark protocol (DESIGN.md section 5; default 2)
+    budgets: [20, 50, 200, 1000]   # protocol 2: the budget ladder; trials run at the largest
+    budget: 200            # protocol 1: evaluations per trial (protocol 2: max of budgets)
     methods:               # method configs, by name (../methods/<name>.yaml) or mapping
       - random
       - {config: ../methods/cmaes.yaml, label: cmaes-wide, settings: {sigma0: 0.3}}
@@ -33,7 +35,9 @@ from contirob_gym._config_io import ConfigError, check_keys, read_yaml, type_ok,
 from contirob_gym.benchmark.protocol import get_method
 
 BENCHMARK_KEYS = {"name", "description", "task", "split", "targets", "repeats", "seed", "budget",
-                  "methods"}  # fmt: skip
+                  "budgets", "protocol", "methods"}  # fmt: skip
+#: Protocol 2's budget ladder (DESIGN.md section 5).
+BUDGET_LADDER = (20, 50, 200, 1000)
 METHOD_KEYS = {"method", "description", "settings", "train"}
 ENTRY_KEYS = {"config", "label", "settings"}
 
@@ -80,11 +84,9 @@ def load_method_config(
         resolved = validate_settings(info.settings_cls, settings, where, src)
     else:
         resolved = validate_settings(info.settings_cls, settings, "settings", path)
-    resolve = getattr(info.cls, "resolve_settings", None)
-    if resolve is not None:
-        resolved = resolve(resolved, path.parent)
+    resolved = info.cls.resolve_settings(resolved, path.parent)
     train = None
-    train_cls = getattr(info.cls, "TrainSettings", None)
+    train_cls = info.cls.TrainSettings
     if "train" in data:
         if train_cls is None:
             raise ConfigError(f"{path}: unknown key 'train': method {info.name!r} is not trained")
@@ -108,6 +110,8 @@ class BenchmarkConfig:
     methods: tuple[MethodEntry, ...]
     source: str
     description: str = ""
+    protocol: int = 2
+    budgets: tuple[int, ...] = ()
 
     def target_indices(self, n_available: int) -> list[int]:
         """Indices of the targets in the split (``n_available`` shapes)."""
@@ -147,9 +151,13 @@ def load_benchmark_config(path: str | Path) -> BenchmarkConfig:
     data = read_yaml(path)
     check_keys(data, BENCHMARK_KEYS, "", path)
     from contirob_gym.datasets import SPLITS
-    from contirob_gym.tasks import TASKS
+    from contirob_gym.tasks import PROTOCOLS, tasks
 
-    task = _require(data, "task", str, path, lambda v: v in TASKS, f"one of {sorted(TASKS)}")
+    protocol = data.get("protocol", 2)
+    if not type_ok(protocol, int) or protocol not in PROTOCOLS:
+        raise ConfigError(f"{path}: protocol must be one of {list(PROTOCOLS)}, got {protocol!r}")
+    registry = tasks(protocol)
+    task = _require(data, "task", str, path, lambda v: v in registry, f"one of {sorted(registry)}")
     split = data.get("split", "test")
     if split not in SPLITS:
         raise ConfigError(f"{path}: split must be one of {list(SPLITS)}, got {split!r}")
@@ -159,7 +167,32 @@ def load_benchmark_config(path: str | Path) -> BenchmarkConfig:
         raise ConfigError(f"{path}: targets must be 'all', an int >= 1 or a list of indices")
     repeats = _require(data, "repeats", int, path, lambda v: v >= 1, "an integer >= 1")
     seed = _require(data, "seed", int, path, lambda v: v >= 0, "an integer >= 0")
-    budget = _require(data, "budget", int, path, lambda v: v >= 1, "an integer >= 1")
+    if protocol == 1:
+        if "budgets" in data:
+            raise ConfigError(f"{path}: budgets is a protocol-2 key; protocol 1 has one budget")
+        budget = _require(data, "budget", int, path, lambda v: v >= 1, "an integer >= 1")
+        budgets = (budget,)
+    else:
+        if "budgets" in data:
+            raw = data["budgets"]
+            if not (type_ok(raw, list[int]) and raw and all(b >= 1 for b in raw)
+                    and raw == sorted(set(raw))):  # fmt: skip
+                raise ConfigError(
+                    f"{path}: budgets must be increasing positive integers, got {raw!r}"
+                )
+            budgets = tuple(raw)
+            budget = data.get("budget", budgets[-1])
+            if budget != budgets[-1]:
+                raise ConfigError(
+                    f"{path}: budget ({budget!r}) must equal the largest of budgets "
+                    f"({budgets[-1]}): protocol-2 trials run at the largest budget"
+                )
+        elif "budget" in data:  # one budget: the ladder's rungs below it, then the budget
+            budget = _require(data, "budget", int, path, lambda v: v >= 1, "an integer >= 1")
+            budgets = (*(b for b in BUDGET_LADDER if b < budget), budget)
+        else:
+            budgets = BUDGET_LADDER
+            budget = budgets[-1]
     raw_methods = _require(data, "methods", list, path, bool, "a non-empty list")
     methods = []
     for i, item in enumerate(raw_methods):
@@ -194,4 +227,6 @@ def load_benchmark_config(path: str | Path) -> BenchmarkConfig:
         methods=tuple(methods),
         source=str(path),
         description=str(data.get("description", "")),
+        protocol=protocol,
+        budgets=budgets,
     )

@@ -9,6 +9,10 @@ or :meth:`CountedProblem.record` (RL agents, whose env steps evaluate), which
 - keeps the best-so-far curve (each improvement of ``MSE1 + MSE2``, with the evaluation index),
 - keeps the best candidate (lowest ``MSE1 + MSE2``, earliest on ties): the trial's result,
 - keeps every generation's population for population methods.
+
+On a noisy task the method's problem is the sensed reading; the best candidate is chosen by what
+the method sees, and the curve and result record its *true* ``MSE1``, ``MSE2`` and fitness
+against the noise-free ``truth`` (DESIGN.md section 5: scored against the noise-free truth).
 """
 
 from __future__ import annotations
@@ -45,11 +49,15 @@ class CountedProblem:
         The target's problem.
     budget : int or None
         Maximum number of evaluations (``None``: unlimited, for reference methods).
+    truth : ShapeFitProblem or None
+        The noise-free problem the trial is scored against (``None``: ``problem`` itself).
     """
 
     problem: ShapeFitProblem
     budget: int | None
+    truth: ShapeFitProblem | None = None
     used: int = 0
+    best_seen: float = np.inf
     best_fitness: float = np.inf
     best_x: np.ndarray | None = None
     best_mse: tuple[float, float] = (np.nan, np.nan)
@@ -105,17 +113,29 @@ class CountedProblem:
         reached once all of its charge is spent)."""
         fit = m1 + m2
         for i in range(X.shape[0]):
-            if fit[i] < self.best_fitness:
-                self.best_fitness = float(fit[i])
+            if fit[i] < self.best_seen:
+                self.best_seen = float(fit[i])
                 self.best_x = X[i].copy()
-                self.best_mse = (float(m1[i]), float(m2[i]))
+                if self.truth is None:
+                    t1, t2 = float(m1[i]), float(m2[i])
+                else:
+                    ev = self.truth.evaluate_batch(X[i : i + 1])
+                    t1, t2 = float(ev.mse1[0]), float(ev.mse2[0])
+                self.best_mse = (t1, t2)
+                self.best_fitness = t1 + t2
                 at = self.used + (i + 1) * cost
-                self.curve.append((at, float(fit[i]), float(m1[i]), float(m2[i])))
+                self.curve.append((at, t1 + t2, t1, t2))
         self.used += X.shape[0] * cost
 
-    def add_generation(self, X: np.ndarray, F: np.ndarray) -> None:
-        """Record the current generation's population ``X (m, 2K)``, ``F (m, 2)``."""
+    def add_generation(self, X: np.ndarray, F: np.ndarray | None = None) -> None:
+        """Record the current generation's population ``X (m, 2K)``, ``F (m, 2)``.
+
+        ``F = None`` (a method whose class does not see the objectives): the observer evaluates
+        the population itself, uncounted, against the truth on a noisy task.
+        """
         X = np.asarray(X, dtype=np.float64)
+        if F is None:
+            F = (self.truth or self.problem).evaluate_batch(X).F
         F = np.asarray(F, dtype=np.float64)
         if X.ndim != 2 or F.shape != (X.shape[0], 2):
             raise ValueError(f"population must be X (m, 2K) and F (m, 2), got {X.shape}, {F.shape}")

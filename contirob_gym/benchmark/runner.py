@@ -20,7 +20,7 @@ import numpy as np
 
 from contirob_gym.benchmark.observer import CountedProblem
 from contirob_gym.benchmark.problem import SearchSpace, ShapeFitProblem
-from contirob_gym.benchmark.protocol import Query, get_method, seed_int
+from contirob_gym.benchmark.protocol import Feedback, Query, get_method, seed_int
 from contirob_gym.kinematics import JACOBIAN_COST
 from contirob_gym.tasks import get_task
 
@@ -57,6 +57,8 @@ class TrialSpec:
         ``(run seed, crc32(label), crc32(target id), repeat)`` for the trial's SeedSequence.
     config_hash : str
         Hash of everything that determines the trial's numbers except target and repeat.
+    protocol : int
+        Benchmark protocol (task registry and scoring, DESIGN.md section 5).
     """
 
     label: str
@@ -70,6 +72,7 @@ class TrialSpec:
     budget: int | None
     entropy: tuple[int, ...]
     config_hash: str
+    protocol: int = 2
 
     @property
     def key(self) -> str:
@@ -108,31 +111,36 @@ def plan_trials(config) -> list[TrialSpec]:
     """All trials of a :class:`~contirob_gym.benchmark.config.BenchmarkConfig`, in a fixed order.
 
     Unbudgeted reference methods run once per target (repeat 0; they are multi-start already)
-    with ``budget=None``, and so do deterministic methods (their repeats would be copies).
+    with ``budget=None``, and so do deterministic methods (their repeats would be copies);
+    amortised methods run once per trained model (:meth:`Optimizer.repeats`). A method whose
+    settings fix its budget (:meth:`Optimizer.own_budget`) runs at that budget, every other one at
+    the config's (the largest rung of the ladder, read off the best-so-far curve).
     """
-    task = get_task(config.task)
+    protocol = getattr(config, "protocol", 1)
+    task = get_task(config.task, protocol)
     shapes = task.targets(config.split)
     indices = config.target_indices(len(shapes))
     specs = []
     for entry in config.methods:
         info = get_method(entry.method)
-        budget = config.budget if info.budgeted else None
-        identity = getattr(info.cls, "identity_settings", None)
-        chash = canonical_hash(
-            {
-                "method": entry.method,
-                "settings": entry.settings if identity is None else identity(entry.settings),
-                "task": config.task,
-                "split": config.split,
-                "budget": budget,
-                "seed": config.seed,
-                "dataset": shapes.checksum,
-            }
-        )
+        own = info.cls.own_budget(entry.settings) if protocol >= 2 else None
+        budget = (own or config.budget) if info.budgeted else None
+        ident = {
+            "method": entry.method,
+            "settings": info.cls.identity_settings(entry.settings),
+            "task": config.task,
+            "split": config.split,
+            "budget": budget,
+            "seed": config.seed,
+            "dataset": shapes.checksum,
+        }
+        if protocol != 1:  # protocol 1's hashes are those of the published raw results
+            ident["protocol"] = protocol
+        chash = canonical_hash(ident)
+        n_repeats = info.cls.repeats(entry.settings, config.repeats) if info.budgeted else 1
         for index in indices:
             target_id = str(shapes.ids[index].item())
-            once = not info.budgeted or info.cls.deterministic
-            for repeat in range(1 if once else config.repeats):
+            for repeat in range(n_repeats):
                 specs.append(
                     TrialSpec(
                         label=entry.label,
@@ -146,29 +154,34 @@ def plan_trials(config) -> list[TrialSpec]:
                         budget=budget,
                         entropy=trial_seed(config.seed, entry.label, target_id, repeat),
                         config_hash=chash,
+                        protocol=protocol,
                     )
                 )
     return specs
 
 
-def _targets(task_name: str, split: str):
+def _targets(task_name: str, split: str, protocol: int = 2):
     """The task's targets (read-only; archives are cached by :mod:`contirob_gym.datasets`)."""
-    return get_task(task_name).targets(split)
+    return get_task(task_name, protocol).targets(split)
 
 
-def make_problem(spec: TrialSpec) -> tuple[ShapeFitProblem, float]:
-    """The trial's problem and its reference optimum (``MSE1 + MSE2``)."""
-    task = get_task(spec.task)
-    shapes = _targets(spec.task, spec.split)
+def make_problem(spec: TrialSpec) -> tuple[ShapeFitProblem, float, ShapeFitProblem | None]:
+    """The trial's problem (what the method sees), its reference optimum (``MSE1 + MSE2``) and,
+    on a noisy task, the noise-free problem the trial is scored against (else ``None``)."""
+    task = get_task(spec.task, spec.protocol)
+    shapes = _targets(spec.task, spec.split, spec.protocol)
     i = spec.target_index
     if str(shapes.ids[i].item()) != spec.target_id:
         raise ValueError(
             f"target {spec.target_id!r} is not at index {i} of {spec.task}/{spec.split}"
         )
-    problem = ShapeFitProblem(
-        shapes.division_points[i], shapes.tcp[i], shapes.length, SearchSpace(*task.bounds())
-    )
-    return problem, float(shapes.optimum(task.K).fitness[i])
+    space = SearchSpace(*task.bounds())
+    truth = ShapeFitProblem(shapes.division_points[i], shapes.tcp[i], shapes.length, space)
+    optimum = float(shapes.optimum(task.K).fitness[i])
+    if task.sensor_noise == 0.0:
+        return truth, optimum, None
+    seen = ShapeFitProblem(task.reading(spec.split, i), shapes.tcp[i], shapes.length, space)
+    return seen, optimum, truth
 
 
 def _drive_ask_tell(opt, counted: CountedProblem) -> None:
@@ -197,7 +210,7 @@ def _drive_ask_tell(opt, counted: CountedProblem) -> None:
                 counted.evaluate(X[fit : fit + rest])
             return
         ev = counted.evaluate(X, jacobian=jac)
-        opt.tell(X, ev)
+        opt.tell(X, Feedback(ev, opt.information))
         pop = opt.population()
         if pop is not None:
             counted.add_generation(*pop)
@@ -232,13 +245,14 @@ def _drive_policy(agent, counted: CountedProblem, spec: TrialSpec, seed) -> None
 def run_trial(spec: TrialSpec) -> TrialResult:
     """Run one trial; never raises (a failure is a ``failed`` result with its traceback)."""
     try:
-        problem, optimum = make_problem(spec)
+        problem, optimum, truth = make_problem(spec)
         info = get_method(spec.method)
         settings = info.settings_cls(**spec.settings)
-        counted = CountedProblem(problem, spec.budget)
+        counted = CountedProblem(problem, spec.budget, truth=truth)
         start = time.perf_counter()
         seed = np.random.SeedSequence(spec.entropy)
-        opt = info.cls(problem.space, spec.budget, seed, settings)
+        opt = info.cls(problem.space, spec.budget, seed, settings, repeat=spec.repeat)
+        opt.observe_target(problem.ideal_points, problem.ideal_tcp, problem.length)
         try:
             if info.cls.kind == "policy":
                 _drive_policy(opt, counted, spec, seed)

@@ -6,13 +6,20 @@ Every variant is :class:`ContinuumFitEnv` with constructor keywords, registered 
 ==============================  ==========================================================
 id                              keywords
 ==============================  ==========================================================
-``ContinuumFit-v0``             ``task="paper"``: the one-segment robot's ideal shapes, K = 3
-``ContinuumFitSynthetic-v0``    ``task="synthetic"``: model shapes with known coefficients
-``ContinuumFitNoisy-v0``        ``task="paper", sensor_noise=0.01``: noisy shape sensing
-``ContinuumFitSShape-v0``       ``task="s-shape"``: the two-segment robot's S-shapes, K = 5
+``ContinuumFit-v0``             protocol-1 ``paper``: the one-segment robot, K = 3, ``|c| <= 2 pi``
+``ContinuumFitSynthetic-v0``    protocol-1 ``synthetic``: model shapes with known coefficients
+``ContinuumFitNoisy-v0``        protocol-1 ``paper``, ``sensor_noise=0.01``: noisy sensing
+``ContinuumFitSShape-v0``       protocol-1 ``s-shape``: the two-segment robot, K = 5
+``ContinuumFit-v1``             ``task="paper"``: as ``-v0`` in the physical box (protocol 2)
+``ContinuumFitSynthetic-v1``    ``task="synthetic"``, physical box
+``ContinuumFitNoisy-v1``        ``task="noisy"`` (``sensor_noise=0.01``), physical box
+``ContinuumFitSShape-v1``       ``task="s-shape"``, physical box
 ==============================  ==========================================================
 
-An id is never changed in place (DESIGN.md section 4): a behaviour change is a new ``-v1``.
+An id is never changed in place (DESIGN.md section 4): the ``-v0`` ids keep protocol 1's wide box
+(their ``task`` is the :class:`~contirob_gym.tasks.Task` of :data:`~contirob_gym.tasks.TASKS_V1`,
+so passing a task name picks protocol 2's task of that name); the ``-v1`` ids search the physical
+box of protocol 2's tasks (:mod:`contirob_gym.tasks`).
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ import gymnasium as gym
 
 from contirob_gym.envs.continuum_fit import ContinuumFitEnv
 from contirob_gym.envs.vector import ContinuumFitVectorEnv
+from contirob_gym.tasks import TASKS_V1
 
 __all__ = ["ENV_IDS", "MAX_EPISODE_STEPS", "VARIANTS", "ContinuumFitEnv", "ContinuumFitVectorEnv"]
 
@@ -33,10 +41,14 @@ VECTOR_ENTRY_POINT = "contirob_gym.envs.vector:ContinuumFitVectorEnv"
 
 #: Registered variants: id -> constructor keywords.
 VARIANTS: dict[str, dict[str, Any]] = {
-    "ContinuumFit-v0": {"task": "paper"},
-    "ContinuumFitSynthetic-v0": {"task": "synthetic"},
-    "ContinuumFitNoisy-v0": {"task": "paper", "sensor_noise": 0.01},
-    "ContinuumFitSShape-v0": {"task": "s-shape"},
+    "ContinuumFit-v0": {"task": TASKS_V1["paper"]},
+    "ContinuumFitSynthetic-v0": {"task": TASKS_V1["synthetic"]},
+    "ContinuumFitNoisy-v0": {"task": TASKS_V1["paper"], "sensor_noise": 0.01},
+    "ContinuumFitSShape-v0": {"task": TASKS_V1["s-shape"]},
+    "ContinuumFit-v1": {"task": "paper"},
+    "ContinuumFitSynthetic-v1": {"task": "synthetic"},
+    "ContinuumFitNoisy-v1": {"task": "noisy", "sensor_noise": 0.01},
+    "ContinuumFitSShape-v1": {"task": "s-shape"},
 }
 ENV_IDS = tuple(VARIANTS)
 

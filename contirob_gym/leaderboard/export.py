@@ -33,7 +33,7 @@ class ExportError(ValueError):
 def _is_learned(method: str) -> bool:
     from contirob_gym.benchmark.protocol import get_method
 
-    return getattr(get_method(method).cls, "TrainSettings", None) is not None
+    return get_method(method).cls.TrainSettings is not None
 
 
 def load_training_cost(path: str | Path, model_sha256: str | None = None) -> tuple[int, float]:

@@ -91,8 +91,9 @@ def _env_of_task(task: str) -> tuple[str, float, float]:
     from contirob_gym.envs.continuum_fit import ContinuumFitEnv
 
     params = inspect.signature(ContinuumFitEnv.__init__).parameters
+    v1 = get_task(task, protocol=1)
     for env_id, kwargs in VARIANTS.items():
-        if set(kwargs) == {"task"} and kwargs["task"] == task:
+        if set(kwargs) == {"task"} and kwargs["task"] in (task, v1) and env_id.endswith("-v0"):
             factor = kwargs.get("success_factor", params["success_factor"].default)
             atol = kwargs.get("success_atol", params["success_atol"].default)
             return env_id, float(factor), float(atol)
@@ -124,7 +125,7 @@ def reference(task: str, split: str) -> Reference:
 
 
 def _reference(task: str, split: str) -> Reference:
-    t = get_task(task)
+    t = get_task(task, protocol=1)
     shapes = t.targets(split)
     env_id, factor, atol = _env_of_task(task)
     optimum = np.array(shapes.optimum(t.K).fitness, dtype=np.float64)

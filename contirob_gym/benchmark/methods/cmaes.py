@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import cma
 import numpy as np
 
-from contirob_gym.benchmark.problem import Evaluation
-from contirob_gym.benchmark.protocol import Optimizer, register
+from contirob_gym.benchmark.protocol import Feedback, Optimizer, Param, register
 
 
 @dataclass(frozen=True)
@@ -51,6 +51,14 @@ class CMAES(Optimizer):
 
     Settings = CMAESSettings
     information = "scalar"
+    #: sigma0 from 0.3 % to half the box width; lambda from 4 to 40 (null, the default, is
+    #: ``4 + floor(3 ln n)``: 9 at K = 3, 10 at K = 5); the start point.
+    search_space: ClassVar[dict[str, Param]] = {
+        "sigma0": Param("float", 0.003, 0.5, log=True),
+        "popsize": Param("int", 4, 40, log=True),
+        "x0": Param("categorical", choices=("center", "random")),
+    }
+    main_knob: ClassVar[str | None] = "sigma0"
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
@@ -71,7 +79,6 @@ class CMAES(Optimizer):
         }
         self._es = cma.CMAEvolutionStrategy(x0.tolist(), s.sigma0, opts)
         self._X: list | None = None
-        self._last_F = np.empty((0, 2))
 
     def ask(self) -> np.ndarray | None:
         if self._es.stop():
@@ -79,9 +86,9 @@ class CMAES(Optimizer):
         self._X = self._es.ask()
         return np.array(self._X)
 
-    def tell(self, X: np.ndarray, evaluation: Evaluation) -> None:
+    def tell(self, X: np.ndarray, evaluation: Feedback) -> None:
         self._es.tell(self._X, evaluation.fitness.tolist())
-        self._last_F = evaluation.F
 
-    def population(self) -> tuple[np.ndarray, np.ndarray]:
-        return np.array(self._X), self._last_F
+    def population(self) -> tuple[np.ndarray, None]:
+        # information class scalar: the observer evaluates the generation's objectives itself
+        return np.array(self._X), None

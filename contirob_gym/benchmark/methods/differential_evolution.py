@@ -8,12 +8,13 @@ local polish is off (it would spend evaluations outside DE). ``rng`` is the tria
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from scipy.optimize import differential_evolution
 
 from contirob_gym.benchmark.methods._recast import RecastOptimizer
-from contirob_gym.benchmark.protocol import register
+from contirob_gym.benchmark.protocol import Param, register
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,19 @@ class DifferentialEvolution(RecastOptimizer):
 
     Settings = DESettings
     information = "scalar"
+    #: Population ``popsize * 2K`` from 1 x 2K to 10 x 2K (at 200 evaluations and K = 3: 33 down
+    #: to 3 generations); scipy's F in [0.1, 1.5] (dithering off) and CR in [0, 1]; the usual
+    #: strategies.
+    search_space: ClassVar[dict[str, Param]] = {
+        "popsize": Param("int", 1, 10),
+        "mutation": Param("float", 0.1, 1.5),
+        "recombination": Param("float", 0.0, 1.0),
+        "strategy": Param(
+            "categorical",
+            choices=("best1bin", "best2bin", "rand1bin", "currenttobest1bin", "randtobest1bin"),
+        ),
+    }
+    main_knob: ClassVar[str | None] = "popsize"
 
     def run(self, objective) -> None:
         s = self.settings

@@ -21,12 +21,13 @@ once per target.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from contirob_gym.benchmark.methods._recast import RecastOptimizer
 from contirob_gym.benchmark.problem import Evaluation
-from contirob_gym.benchmark.protocol import Optimizer, Query, register
+from contirob_gym.benchmark.protocol import Optimizer, Param, Query, register
 
 
 class _Starts:
@@ -85,6 +86,13 @@ class GaussNewton(Optimizer):
     Settings = GaussNewtonSettings
     information = "gradient"
     deterministic = True
+    #: Initial damping over eight decades (it adapts by /3 and *4 per step afterwards); the
+    #: relative-decrease test that ends a start and triggers the next one.
+    search_space: ClassVar[dict[str, Param]] = {
+        "lambda0": Param("float", 1e-6, 1e2, log=True),
+        "ftol": Param("float", 1e-16, 1e-4, log=True),
+    }
+    main_knob: ClassVar[str | None] = "lambda0"
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
@@ -183,6 +191,12 @@ class Adam(Optimizer):
     Settings = AdamSettings
     information = "gradient"
     deterministic = True
+    #: Step size from 1 mrad to 0.5 rad per step; the first-moment decay.
+    search_space: ClassVar[dict[str, Param]] = {
+        "lr": Param("float", 1e-3, 0.5, log=True),
+        "beta1": Param("float", 0.5, 0.99),
+    }
+    main_knob: ClassVar[str | None] = "lr"
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
@@ -242,6 +256,13 @@ class LBFGS(RecastOptimizer):
     Settings = LBFGSSettings
     information = "gradient"
     deterministic = True
+    #: Correction pairs 2..30 (2K = 6 or 10 variables); the gradient tolerance that ends a start
+    #: and triggers the next one. The strong-Wolfe line search leaves no step size to tune.
+    search_space: ClassVar[dict[str, Param]] = {
+        "history_size": Param("int", 2, 30, log=True),
+        "tolerance_grad": Param("float", 1e-16, 1e-4, log=True),
+    }
+    main_knob: ClassVar[str | None] = "history_size"
 
     def run(self, objective) -> None:
         import torch

@@ -10,12 +10,13 @@ a reference beside the leaderboard, not ranked at the budget.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from scipy.optimize import least_squares
 
 from contirob_gym.benchmark.methods._recast import RecastOptimizer
-from contirob_gym.benchmark.protocol import register
+from contirob_gym.benchmark.protocol import Param, register
 
 
 @dataclass(frozen=True)
@@ -65,3 +66,73 @@ class MultiStartLeastSquares(RecastOptimizer):
                 gtol=s.tol,
                 max_nfev=s.max_nfev,
             )
+
+
+@dataclass(frozen=True)
+class BudgetedLeastSquaresSettings:
+    """Settings of budgeted least squares with finite differences.
+
+    Attributes
+    ----------
+    tol : float
+        ``ftol = xtol = gtol`` of scipy (convergence of one start).
+    diff_step : float or None
+        Relative finite-difference step (scipy's; ``None``: its default, ``sqrt(eps)``).
+    restarts : bool
+        After convergence, restart from the next deterministic start (else stop early).
+    """
+
+    tol: float = 1e-12
+    diff_step: float | None = None
+    restarts: bool = True
+
+    def __post_init__(self) -> None:
+        if not self.tol > 0:
+            raise ValueError(f"tol must be > 0, got {self.tol}")
+        if self.diff_step is not None and not self.diff_step > 0:
+            raise ValueError(f"diff_step must be > 0 or null, got {self.diff_step}")
+
+
+@register("least-squares-fd", "scipy least_squares, finite differences counted, restarts")
+class BudgetedLeastSquares(RecastOptimizer):
+    """Trust-region least squares on the residual vector at the benchmark budget.
+
+    scipy's ``least_squares`` (``method="trf"``, ``jac="2-point"``) with the box bounds, from the
+    straight rod, then from the deterministic Sobol starts of the gradient methods once a start
+    converges. Every forward-difference probe goes through the counted objective, so a Jacobian
+    costs ``2K`` evaluations (DESIGN.md section 5: finite-difference probes are evaluations like
+    any other); the runner cuts the run at the budget. Information class ``residual``;
+    deterministic (one trial per target).
+    """
+
+    Settings = BudgetedLeastSquaresSettings
+    information = "residual"
+    deterministic = True
+    #: Relative finite-difference step 1e-10..1e-2 (null, the default, is scipy's sqrt(eps),
+    #: about 1.5e-8); the tolerance that ends a start and triggers the next one.
+    search_space: ClassVar[dict[str, Param]] = {
+        "diff_step": Param("float", 1e-10, 1e-2, log=True),
+        "tol": Param("float", 1e-14, 1e-4, log=True),
+    }
+    main_knob: ClassVar[str | None] = "diff_step"
+
+    def run(self, objective) -> None:
+        from contirob_gym.benchmark.methods.gradient import _Starts
+
+        s = self.settings
+        starts = _Starts(self.space)
+        lo, hi = self.space.lower, self.space.upper
+        while True:
+            least_squares(
+                lambda x: objective(x[None, :]).residuals[0],
+                starts.next(),
+                jac="2-point",
+                bounds=(lo, hi),
+                method="trf",
+                ftol=s.tol,
+                xtol=s.tol,
+                gtol=s.tol,
+                diff_step=s.diff_step,
+            )
+            if not s.restarts:
+                return

@@ -8,12 +8,13 @@ a new uniform point, so the method always uses its budget; the runner keeps the 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from scipy.optimize import minimize
 
 from contirob_gym.benchmark.methods._recast import RecastOptimizer
-from contirob_gym.benchmark.protocol import register
+from contirob_gym.benchmark.protocol import Param, register
 
 
 @dataclass(frozen=True)
@@ -28,16 +29,24 @@ class NelderMeadSettings:
         Dimension-adapted coefficients (Gao & Han 2012).
     first_start : str
         ``"center"`` (the straight rod) or ``"random"``; restarts are always uniform.
+    simplex_size : float or None
+        Edge of the initial simplex of every start, as a fraction of the box width: the vertices
+        are the start and, for each coordinate ``j``, the start moved by
+        ``simplex_size (upper_j - lower_j)`` along ``j`` (backwards when that leaves the box).
+        ``None``: scipy's default (5 % of each non-zero coordinate, 0.00025 for a zero one).
     """
 
     xatol: float = 1e-6
     fatol: float = 1e-10
     adaptive: bool = True
     first_start: str = "random"
+    simplex_size: float | None = None
 
     def __post_init__(self) -> None:
         if self.first_start not in ("center", "random"):
             raise ValueError(f"first_start must be 'center' or 'random', got {self.first_start!r}")
+        if self.simplex_size is not None and not 0.0 < self.simplex_size <= 0.5:
+            raise ValueError(f"simplex_size must be in (0, 0.5] or null, got {self.simplex_size}")
 
 
 @register("nelder-mead", "scipy Nelder-Mead on MSE1 + MSE2, restarted until the budget")
@@ -46,6 +55,14 @@ class NelderMead(RecastOptimizer):
 
     Settings = NelderMeadSettings
     information = "scalar"
+    #: Initial simplex from 0.2 % to half the box width (null, the default, is scipy's, which
+    #: is tiny at the straight rod); the first start; Gao & Han's adaptive coefficients.
+    search_space: ClassVar[dict[str, Param]] = {
+        "simplex_size": Param("float", 0.002, 0.5, log=True),
+        "first_start": Param("categorical", choices=("center", "random")),
+        "adaptive": Param("categorical", choices=(True, False)),
+    }
+    main_knob: ClassVar[str | None] = "simplex_size"
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
@@ -58,6 +75,11 @@ class NelderMead(RecastOptimizer):
         lo, hi = self.space.lower, self.space.upper
         x0 = (lo + hi) / 2 if s.first_start == "center" else self.space.uniform(rng, 1)[0]
         while True:  # ends when the runner stops the trial (budget spent)
+            simplex = None
+            if s.simplex_size is not None:
+                step = s.simplex_size * (hi - lo)
+                ahead = np.where(x0 + step <= hi, x0 + step, x0 - step)
+                simplex = np.vstack([x0, np.where(np.eye(x0.shape[0], dtype=bool), ahead, x0)])
             minimize(
                 lambda x: float(objective(x[None, :]).fitness[0]),
                 x0,
@@ -68,6 +90,7 @@ class NelderMead(RecastOptimizer):
                     "fatol": s.fatol,
                     "adaptive": s.adaptive,
                     "maxfev": self.budget,
+                    "initial_simplex": simplex,
                 },
             )
             x0 = self.space.uniform(rng, 1)[0]

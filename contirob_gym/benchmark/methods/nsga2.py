@@ -16,6 +16,7 @@ per-generation figures). The trial's result is the evaluated candidate with the 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from pymoo.algorithms.moo.nsga2 import NSGA2
@@ -26,7 +27,7 @@ from pymoo.operators.mutation.pm import PM
 from pymoo.problems.static import StaticProblem
 
 from contirob_gym.benchmark.problem import Evaluation
-from contirob_gym.benchmark.protocol import Optimizer, register, seed_int
+from contirob_gym.benchmark.protocol import Optimizer, Param, register, seed_int
 
 
 @dataclass(frozen=True)
@@ -126,6 +127,15 @@ class PymooNSGA2(Optimizer):
 @register("nsga2", "pymoo NSGA-II with settings tuned for the budget")
 class TunedNSGA2(PymooNSGA2):
     """NSGA-II with budget-tuned settings (defaults below; tuned values in the YAML)."""
+
+    #: Population 4..50 (at 200 evaluations: 50 down to 4 generations); SBX and polynomial-
+    #: mutation distribution indices 1..60 (small: wide offspring, large: close to the parents).
+    search_space: ClassVar[dict[str, Param]] = {
+        "pop_size": Param("int", 4, 50, log=True),
+        "crossover_eta": Param("float", 1.0, 60.0, log=True),
+        "mutation_eta": Param("float", 1.0, 60.0, log=True),
+    }
+    main_knob: ClassVar[str | None] = "pop_size"
 
     @dataclass(frozen=True)
     class Settings(NSGA2Settings):

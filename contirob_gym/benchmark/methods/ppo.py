@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import functools
 import hashlib
 import json
@@ -33,6 +34,9 @@ import numpy as np
 from contirob_gym.benchmark.protocol import Optimizer, register
 
 ENV_ID = "ContinuumFit-v0"
+#: The env of each protocol: protocol 1's wide box (``-v0``), protocol 2's physical box (``-v1``);
+#: the trial's task is passed as the :class:`~contirob_gym.tasks.Task` of the protocol.
+ENV_IDS = {1: "ContinuumFit-v0", 2: "ContinuumFit-v1"}
 #: Torch threads while a trial evaluates the policy (one observation per forward pass).
 EVAL_TORCH_THREADS = 1
 
@@ -76,6 +80,14 @@ class PPOSettings:
         Act with the policy's mean action.
     model_sha256 : str or None
         Filled on load from the model file (part of the trials' config hash).
+    protocol : int
+        Benchmark protocol of ``task`` (1: the ``-v0`` env's wide box; 2: the physical box).
+    models : list of str or None
+        Models of independent training seeds (relative to the config's folder): repeat ``r`` of
+        a trial acts with ``models[r]``, so a target's trials differ by training seed, never
+        copies (DESIGN.md section 5). ``None``: the one ``model`` (protocol 1).
+    models_sha256 : list of str or None
+        Filled on load, one hash per model (``None`` for a model not trained yet).
     """
 
     model: str = "ppo.model.zip"
@@ -84,6 +96,19 @@ class PPOSettings:
     start: str = "zeros"
     deterministic: bool = True
     model_sha256: str | None = None
+    protocol: int = 1
+    models: list[str] | None = None
+    models_sha256: list | None = None
+
+    def __post_init__(self) -> None:
+        if self.protocol not in (1, 2):
+            raise ValueError(f"protocol must be 1 or 2, got {self.protocol!r}")
+        if self.models is not None and not self.models:
+            raise ValueError("models must be a non-empty list or null")
+        if self.protocol == 2 and self.models is None:
+            raise ValueError(
+                "protocol 2 needs models: one per independent training seed (at least 3)"
+            )
 
 
 @dataclass(frozen=True)
@@ -126,50 +151,107 @@ class PPOAgent(Optimizer):
 
     Settings = PPOSettings
     information = "residual"
+    amortised = True
     TrainSettings = PPOTrainSettings
     kind = "policy"
     env_id = ENV_ID
 
-    @staticmethod
-    def resolve_settings(settings: dict, config_dir: Path) -> dict:
-        """Make ``model`` absolute and record its hash (``None`` while untrained)."""
+    @classmethod
+    def resolve_settings(cls, settings: dict, config_dir: Path) -> dict:
+        """Make ``model`` (and ``models``) absolute and record their hashes (``None`` while
+        untrained)."""
         out = dict(settings)
         path = (config_dir / out.get("model", PPOSettings.model)).resolve()
         out["model"] = str(path)
         out["model_sha256"] = file_sha256(path) if path.exists() else None
+        if out.get("models") is not None:
+            paths = [(config_dir / m).resolve() for m in out["models"]]
+            out["models"] = [str(m) for m in paths]
+            out["models_sha256"] = [file_sha256(m) if m.exists() else None for m in paths]
         return out
 
-    @staticmethod
-    def identity_settings(settings: dict) -> dict:
-        """Settings as they enter the trial hash: the model by content, not by its path.
+    @classmethod
+    def identity_settings(cls, settings: dict) -> dict:
+        """Settings as they enter the trial hash: models by content, not by their paths.
 
-        The resolved ``model`` path is absolute and differs between checkouts; its SHA-256 names
-        the same model everywhere.
+        The resolved paths are absolute and differ between checkouts; the SHA-256 names the same
+        model everywhere. Protocol-2 fields at their protocol-1 defaults are left out, so
+        protocol 1's hashes are those of its published raw results.
         """
         out = dict(settings)
         if out.get("model_sha256") is not None:
             out.pop("model", None)
+        if out.get("models") is None:
+            out.pop("models", None)
+            out.pop("models_sha256", None)
+        else:
+            out.pop("model", None)
+            out.pop("model_sha256", None)
+            if None not in out.get("models_sha256", [None]):
+                out.pop("models", None)
+        if out.get("protocol", 1) == 1:
+            out.pop("protocol", None)
         return out
+
+    @classmethod
+    def repeats(cls, settings: dict, config_repeats: int) -> int:
+        """One trial per trained model (training seed) when ``models`` is given."""
+        models = settings.get("models")
+        return len(models) if models else int(config_repeats)
+
+    @classmethod
+    def training_cost(cls, settings: dict) -> dict | None:
+        """Mean over the trained models of env steps (one evaluation each) and wall seconds."""
+        paths = settings.get("models") or [settings.get("model", PPOSettings.model)]
+        costs = []
+        for path in paths:
+            cost_path = Path(str(path).removesuffix(".zip") + ".training.json")
+            if not cost_path.is_file():
+                return None
+            data = json.loads(cost_path.read_text())
+            costs.append((int(data["timesteps"]), float(data["wall_time_s"])))
+        return {
+            "evaluations": round(float(np.mean([c[0] for c in costs]))),
+            "seconds": float(np.mean([c[1] for c in costs])),
+            "models": len(costs),
+        }
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         s = self.settings
-        if s.model_sha256 is None:
-            raise FileNotFoundError(
-                f"PPO model {s.model} not found: train it with "
-                f"`contirob train ppo <its method config>`"
+        if s.models is not None:
+            if not 0 <= self.repeat < len(s.models):
+                raise ValueError(f"repeat {self.repeat} has no model (models: {len(s.models)})")
+            path, sha = (
+                s.models[self.repeat],
+                (s.models_sha256 or [None] * len(s.models))[self.repeat],
             )
-        self._model = _load_model(s.model, s.model_sha256)
+        else:
+            path, sha = s.model, s.model_sha256
+        if sha is None:
+            raise FileNotFoundError(
+                f"PPO model {path} not found: train it with "
+                "`contirob train ppo <its method config>`"
+            )
+        self.env_id = ENV_IDS[s.protocol]
+        self._model = _load_model(path, sha)
 
     def env_kwargs(self, task: str, split: str) -> dict:
-        """Keywords of ``gymnasium.make(ENV_ID, ...)`` for a trial on ``task``/``split``."""
+        """Keywords of ``gymnasium.make(self.env_id, ...)`` for a trial on ``task``/``split``
+        (the task as the :class:`~contirob_gym.tasks.Task` of the model's protocol)."""
+        from contirob_gym.tasks import get_task
+
         if task != self.settings.task:
             raise ValueError(
                 f"PPO model {self.settings.model} is trained on task {self.settings.task!r}, "
                 f"not {task!r}"
             )
-        return {"task": task, "split": split, "max_step": self.settings.max_step,
-                "start": self.settings.start}  # fmt: skip
+        t = get_task(task, self.settings.protocol)
+        kw = {"task": t, "split": split, "max_step": self.settings.max_step,
+              "start": self.settings.start}  # fmt: skip
+        if t.sensor_noise:
+            kw["sensor_noise"] = t.sensor_noise
+        return kw
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """The policy's action for one observation (computed on :data:`EVAL_TORCH_THREADS`
@@ -188,10 +270,22 @@ class PPOAgent(Optimizer):
 def train(entry, config_path: Path, timesteps: int | None = None, progress: bool = True) -> dict:
     """Train PPO on the train split of ``entry.settings["task"]``; returns the written paths.
 
-    Torch runs with ``train.torch_threads`` threads meanwhile (the caller's count is restored).
+    With ``models`` (protocol 2) one independent training per model, model ``i`` with seed
+    ``train.seed + i``. Torch runs with ``train.torch_threads`` threads meanwhile (the caller's
+    count is restored).
     """
+    models = entry.settings.get("models")
+    out: dict = {}
     with torch_threads(PPOTrainSettings(**entry.train).torch_threads):
-        return _train(entry, config_path, timesteps, progress)
+        if not models:
+            return _train(entry, config_path, timesteps, progress)
+        for i, model in enumerate(models):
+            settings = {**entry.settings, "model": model}
+            train_settings = {**entry.train, "seed": int(entry.train["seed"]) + i}
+            sub = dataclasses.replace(entry, settings=settings, train=train_settings)
+            for kind, path in _train(sub, config_path, timesteps, progress).items():
+                out[f"{kind} (seed {train_settings['seed']})"] = path
+    return out
 
 
 def _train(entry, config_path: Path, timesteps: int | None, progress: bool) -> dict:
@@ -209,9 +303,15 @@ def _train(entry, config_path: Path, timesteps: int | None, progress: bool) -> d
     model_path = Path(s.model)
     curve_path = model_path.with_name(model_path.name.removesuffix(".zip") + ".training.csv")
     cost_path = curve_path.with_suffix("").with_suffix(".training.json")
-    env_kwargs = {"task": s.task, "split": "train", "max_step": s.max_step, "start": s.start}
-    gym.spec(ENV_ID)  # fail early if the env is not registered
-    venv = make_vec_env(ENV_ID, n_envs=t.n_envs, seed=t.seed, env_kwargs=env_kwargs)
+    from contirob_gym.tasks import get_task
+
+    task = get_task(s.task, s.protocol)
+    env_kwargs = {"task": task, "split": "train", "max_step": s.max_step, "start": s.start}
+    if task.sensor_noise:
+        env_kwargs["sensor_noise"] = task.sensor_noise
+    env_id = ENV_IDS[s.protocol]
+    gym.spec(env_id)  # fail early if the env is not registered
+    venv = make_vec_env(env_id, n_envs=t.n_envs, seed=t.seed, env_kwargs=env_kwargs)
     model = PPO(
         "MlpPolicy", venv, learning_rate=t.learning_rate, n_steps=t.n_steps,
         batch_size=t.batch_size, n_epochs=t.n_epochs, gamma=t.gamma, gae_lambda=t.gae_lambda,
@@ -259,7 +359,157 @@ def _train(entry, config_path: Path, timesteps: int | None, progress: bool) -> d
         "torch_threads": t.torch_threads, "versions": package_versions(),
         "model_sha256": file_sha256(model_path),
     }  # fmt: skip
-    cost["settings"].pop("model_sha256", None)
+    for key in ("model_sha256", "models", "models_sha256"):
+        cost["settings"].pop(key, None)
     cost_path.write_text(json.dumps(cost, indent=2, sort_keys=True) + "\n")
     venv.close()
     return {"model": model_path, "training curve": curve_path, "training cost": cost_path}
+
+
+#: PPO's tuned knobs: training (learning rate, rollout length, entropy bonus) and the env's
+#: action scale ``max_step``; tuned with trainings of ``--timesteps`` (default a tenth of the
+#: full length), then the best settings are retrained at full length with 3 seeds.
+PPO_SEARCH_SPACE = {
+    "learning_rate": ("train", 1e-4, 3e-3, True),
+    "n_steps": ("train", (128, 256, 512)),
+    "ent_coef": ("train", 1e-6, 1e-2, True),
+    "max_step": ("settings", 0.02, 0.5, True),
+}
+#: Seeds of the tuning trainings start here, away from the final trainings' seeds (0, 1, 2).
+TUNING_SEED_OFFSET = 1000
+
+
+def _val_objective(settings: dict, task: str, n_targets: int, budget: int) -> float:
+    """Mean over the first ``n_targets`` val targets of ``log10(f / optimum)`` at ``budget``."""
+    from contirob_gym.benchmark.runner import TrialSpec, _targets, run_trial
+
+    shapes = _targets(task, "val", settings.get("protocol", 1))
+    values = []
+    for index in range(min(n_targets, len(shapes))):
+        spec = TrialSpec(
+            label="ppo-tune", method="ppo", settings=settings, task=task, split="val",
+            target_index=index, target_id=str(shapes.ids[index].item()), repeat=0,
+            budget=budget, entropy=(0, index), config_hash="tune",
+            protocol=int(settings.get("protocol", 1)),
+        )  # fmt: skip
+        res = run_trial(spec)
+        if res.status != "ok":
+            raise RuntimeError(f"tuning trial failed:\n{res.error}")
+        values.append(np.log10(max(res.fitness, 1e-300) / max(res.optimum, 1e-12)))
+    return float(np.mean(values))
+
+
+def tune_main(argv: list[str], prog: str = "contirob tune-ppo") -> int:
+    """Tune PPO's main knobs on the val split with short trainings (seeded Optuna TPE)."""
+    import argparse
+    import sys
+    import tempfile
+
+    import optuna
+    import yaml
+
+    from contirob_gym._config_io import ConfigError
+    from contirob_gym.benchmark.config import load_method_config
+
+    parser = argparse.ArgumentParser(
+        prog=prog,
+        description="Tune PPO's learning_rate, n_steps, ent_coef and max_step on the val split "
+        "(never test): each Optuna trial trains one model for --timesteps on the train split "
+        "and scores it by the mean log10(fitness / optimum) over --targets val shapes at "
+        "--budget. The study is stored in configs/methods/tuned/<task>/<stem>.study.sqlite "
+        "(rerunning continues it); the best settings are written to "
+        "configs/methods/tuned/<task>/<stem>.yaml at full training length, to be retrained "
+        "with `contirob train ppo` (three seeds).",
+    )
+    parser.add_argument("config", type=Path, help="PPO method YAML (protocol 2, with models)")
+    parser.add_argument("--trials", type=int, default=8, help="Optuna trials (default 8)")
+    parser.add_argument("--timesteps", type=int, default=None,
+                        help="training per trial (default: total_timesteps / 10)")  # fmt: skip
+    parser.add_argument("--targets", type=int, default=20, help="val targets (default 20)")
+    parser.add_argument("--budget", type=int, default=200, help="evaluations (default 200)")
+    parser.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
+    parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
+    args = parser.parse_args(argv)
+    try:
+        entry = load_method_config(args.config)
+    except ConfigError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 2
+    if entry.method != "ppo":
+        print(f"{prog}: {args.config}: method must be 'ppo'", file=sys.stderr)
+        return 2
+    task = entry.settings["task"]
+    full = int(entry.train["total_timesteps"])
+    timesteps = int(args.timesteps or max(full // 10, 1))
+    stem = args.config.stem
+    out_dir = args.config.parent / "tuned" / task
+    out_dir.mkdir(parents=True, exist_ok=True)
+    storage = f"sqlite:///{(out_dir / f'{stem}.study.sqlite').resolve()}"
+    study = optuna.create_study(
+        study_name=f"{stem}@{task}", storage=storage, load_if_exists=True, direction="minimize",
+        sampler=optuna.samplers.TPESampler(seed=args.seed),
+    )  # fmt: skip
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    if not study.trials:
+        study.enqueue_trial(
+            {"learning_rate": entry.train["learning_rate"], "n_steps": entry.train["n_steps"],
+             "ent_coef": max(entry.train["ent_coef"], 1e-6), "max_step": entry.settings["max_step"]}
+        )  # fmt: skip
+
+    def objective(trial) -> float:
+        train_kw = dict(entry.train)
+        settings = dict(entry.settings)
+        for name, spec in PPO_SEARCH_SPACE.items():
+            where = train_kw if spec[0] == "train" else settings
+            if len(spec) == 2:
+                where[name] = trial.suggest_categorical(name, list(spec[1]))
+            else:
+                where[name] = trial.suggest_float(name, spec[1], spec[2], log=spec[3])
+        train_kw["seed"] = TUNING_SEED_OFFSET + trial.number
+        train_kw["batch_size"] = min(
+            train_kw["batch_size"], train_kw["n_steps"] * train_kw["n_envs"]
+        )
+        with tempfile.TemporaryDirectory() as tmp:
+            model = Path(tmp) / "trial.zip"
+            sub = dataclasses.replace(
+                entry, settings={**settings, "models": None, "model": str(model)}, train=train_kw
+            )
+            with torch_threads(PPOTrainSettings(**train_kw).torch_threads):
+                _train(sub, args.config, timesteps, not args.no_progress)
+            evaluated = PPOAgent.resolve_settings({**settings, "models": [str(model)]}, Path(tmp))
+            value = _val_objective(evaluated, task, args.targets, args.budget)
+        print(f"trial {trial.number}: {trial.params} -> {value:.4f}", flush=True)
+        return value
+
+    remaining = args.trials - len([t for t in study.trials if t.state.is_finished()])
+    if remaining > 0:
+        study.optimize(objective, n_trials=remaining)
+    best = study.best_trial
+    default = study.trials[0].value
+    raw = yaml.safe_load(args.config.read_text())
+    tuned_settings = dict(raw["settings"])
+    tuned_train = dict(raw.get("train") or {})
+    for name, spec in PPO_SEARCH_SPACE.items():
+        (tuned_train if spec[0] == "train" else tuned_settings)[name] = best.params[name]
+    tuned_train["batch_size"] = min(
+        int(tuned_train.get("batch_size", 256)),
+        int(tuned_train["n_steps"]) * int(tuned_train.get("n_envs", 8)),
+    )
+    tuned_settings["models"] = [
+        f"{stem}-tuned.seed{i}.zip" for i in range(len(raw["settings"]["models"]))
+    ]
+    tuned_settings["model"] = tuned_settings["models"][0]
+    header = (
+        f"# PPO tuned on the val split of task {task} (never test) by `contirob tune-ppo "
+        f"{args.config}`:\n# {len(study.trials)} Optuna TPE trials (seed {args.seed}), each a "
+        f"training of {timesteps} timesteps (1/{full // timesteps} of the full {full}),\n"
+        f"# scored by the mean log10(fitness / optimum) over {args.targets} val targets at "
+        f"budget {args.budget}:\n# default {default:.4f}, tuned {best.value:.4f} (trial "
+        f"{best.number}). Retrain at full length: contirob train ppo <this file>\n"
+    )
+    body = {"method": "ppo", "description": f"SB3 PPO tuned on {task}/val", "settings":
+            tuned_settings, "train": tuned_train}  # fmt: skip
+    target = out_dir / f"{stem}.yaml"
+    target.write_text(header + yaml.safe_dump(body, sort_keys=False))
+    print(f"best {best.params} -> {best.value:.4f} (default {default:.4f}); wrote {target}")
+    return 0
