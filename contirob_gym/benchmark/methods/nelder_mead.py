@@ -55,6 +55,15 @@ class NelderMead(RecastOptimizer):
 
     Settings = NelderMeadSettings
     information = "scalar"
+
+    @classmethod
+    def identity_settings(cls, settings: dict) -> dict:
+        """Settings in the trial hash; ``simplex_size`` at its default (scipy's simplex) is left
+        out, so protocol 1's published trials keep their hashes."""
+        out = dict(settings)
+        if out.get("simplex_size") is None:
+            out.pop("simplex_size", None)
+        return out
     #: Initial simplex from 0.2 % to half the box width (null, the default, is scipy's, which
     #: is tiny at the straight rod); the first start; Gao & Han's adaptive coefficients.
     search_space: ClassVar[dict[str, Param]] = {

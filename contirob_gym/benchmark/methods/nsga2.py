@@ -85,6 +85,13 @@ class PymooNSGA2(Optimizer):
     Settings = NSGA2Settings
     information = "objectives"
 
+    @classmethod
+    def own_budget(cls, settings: dict) -> int | None:
+        """``pop_size x n_gen`` when the generations are fixed (the paper's 20 x 10 = 200): the
+        method then runs, and is reported, at that budget only (DESIGN.md section 5)."""
+        n_gen = settings.get("n_gen")
+        return None if n_gen is None else int(settings["pop_size"]) * int(n_gen)
+
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         s = self.settings

@@ -450,7 +450,8 @@ def tune_main(argv: list[str], prog: str = "contirob tune-ppo") -> int:
         sampler=optuna.samplers.TPESampler(seed=args.seed),
     )  # fmt: skip
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    if not study.trials:
+    complete = optuna.trial.TrialState.COMPLETE
+    if not any(t.state == complete for t in study.trials):
         study.enqueue_trial(
             {"learning_rate": entry.train["learning_rate"], "n_steps": entry.train["n_steps"],
              "ent_coef": max(entry.train["ent_coef"], 1e-6), "max_step": entry.settings["max_step"]}
@@ -472,7 +473,9 @@ def tune_main(argv: list[str], prog: str = "contirob tune-ppo") -> int:
         with tempfile.TemporaryDirectory() as tmp:
             model = Path(tmp) / "trial.zip"
             sub = dataclasses.replace(
-                entry, settings={**settings, "models": None, "model": str(model)}, train=train_kw
+                entry,
+                settings={**settings, "models": [str(model)], "model": str(model)},
+                train=train_kw,
             )
             with torch_threads(PPOTrainSettings(**train_kw).torch_threads):
                 _train(sub, args.config, timesteps, not args.no_progress)
@@ -481,11 +484,11 @@ def tune_main(argv: list[str], prog: str = "contirob tune-ppo") -> int:
         print(f"trial {trial.number}: {trial.params} -> {value:.4f}", flush=True)
         return value
 
-    remaining = args.trials - len([t for t in study.trials if t.state.is_finished()])
+    remaining = args.trials - sum(t.state == complete for t in study.trials)
     if remaining > 0:
         study.optimize(objective, n_trials=remaining)
     best = study.best_trial
-    default = study.trials[0].value
+    default = next(t.value for t in study.trials if t.state == complete)  # the enqueued defaults
     raw = yaml.safe_load(args.config.read_text())
     tuned_settings = dict(raw["settings"])
     tuned_train = dict(raw.get("train") or {})
