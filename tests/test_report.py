@@ -46,9 +46,25 @@ def run_dir(tmp_path_factory) -> Path:
     return make_run(tmp_path_factory.mktemp("report"), [RANDOM, NSGA, LSQ], failed=True)
 
 
-def test_writes_every_figure_as_a_nonblank_png(run_dir, capsys):
+def _study(root: Path, task: str) -> Path:
+    """A tiny stored CMA-ES tuning study of ``task`` (as ``contirob tune`` writes one)."""
+    import optuna
+
+    folder = root / task
+    folder.mkdir(parents=True)
+    study = optuna.create_study(
+        study_name=f"cmaes@{task}", storage=f"sqlite:///{folder / 'cmaes.study.sqlite'}",
+        sampler=optuna.samplers.RandomSampler(seed=0),
+    )  # fmt: skip
+    study.optimize(lambda t: abs(np.log10(t.suggest_float("sigma0", 1e-3, 0.5, log=True)) + 1.5),
+                   n_trials=12)  # fmt: skip
+    return root
+
+
+def test_writes_every_figure_as_a_nonblank_png(run_dir, capsys, tmp_path):
     out = run_dir / "figures"  # the default folder, fixed names
-    assert main([str(run_dir)]) == 0
+    task = load_run(run_dir).trials[0]["task"]
+    assert main([str(run_dir), "--studies", str(_study(tmp_path / "tuned", task))]) == 0
     err = capsys.readouterr().err
     assert "failed trial random/0/7/" in err and "ValueError: boom" in err
     for name in FIGURES:
@@ -133,3 +149,10 @@ def test_trend_fits_an_exponential_exactly():
     assert np.allclose(fit, y) and "0.50" in text and "-0.200" in text
     lin, _ = _trend(g, 3.0 - g)  # crosses zero: linear trend
     assert np.allclose(lin, 3.0 - g)
+
+
+def test_sensitivity_is_skipped_without_studies(run_dir, tmp_path, capsys):
+    out = tmp_path / "figs"
+    assert main([str(run_dir), "--out", str(out), "--studies", str(tmp_path / "none")]) == 0
+    assert "skipping sensitivity.png: no tuning studies" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == sorted(set(FIGURES) - {"sensitivity.png"})

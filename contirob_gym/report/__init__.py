@@ -10,7 +10,10 @@ Written to ``RUN_DIR/figures/`` (or ``--out``), one figure per concept, with fix
 - ``backbones.png``: the best backbone at three stages (ideal light, model dark);
 - ``pareto.png``: the final population's MSE1 vs MSE2 and its non-dominated front;
 - ``anytime.png``: best-so-far fitness vs evaluations, median and interquartile band per method;
-- ``ecdf.png``: the runtime ECDF of evaluations to reach the targets, as COCO plots it.
+- ``ecdf.png``: the runtime ECDF of evaluations to reach the targets, as COCO plots it;
+- ``sensitivity.png``: each tuned method's val objective against its main knob (CMA-ES: fitness
+  at 200 evaluations vs ``sigma0``), from the run task's stored Optuna studies
+  (``configs/methods/tuned/<task>/``; skipped with a message when there are none).
 
 The first five show one population trial (default: the first ``nsga2-paper`` trial; choose with
 ``--method``, ``--target``, ``--repeat``). Failed trials are listed on stderr and counted in the
@@ -27,7 +30,7 @@ __all__ = ["FIGURES", "main", "write_report"]
 
 #: Figure file names, in the order they are written.
 FIGURES = ("generations.png", "generations_std.png", "phenotypes.png", "backbones.png",
-           "pareto.png", "anytime.png", "ecdf.png")  # fmt: skip
+           "pareto.png", "anytime.png", "ecdf.png", "sensitivity.png")  # fmt: skip
 
 
 def write_report(
@@ -37,6 +40,7 @@ def write_report(
     target: str | None = None,
     repeat: int = 0,
     log=print,
+    studies: str | Path | None = None,
 ) -> list[Path]:
     """Write the figures of a run folder; returns the paths written.
 
@@ -71,6 +75,16 @@ def write_report(
             written.append(func(pt, out / name))
     written.append(anytime.anytime_figure(run, out / FIGURES[5]))
     written.append(anytime.ecdf_figure(run, out / FIGURES[6]))
+    from contirob_gym.report.sensitivity import STUDY_ROOT, sensitivity_figure
+
+    tasks = sorted({t["task"] for t in run.trials})
+    root = studies if studies is not None else STUDY_ROOT
+    for task in tasks[:1]:
+        path = sensitivity_figure(task, out / FIGURES[7], root)
+        if path is None:
+            log(f"skipping {FIGURES[7]}: no tuning studies of task {task!r} in {root}")
+        else:
+            written.append(path)
     return written
 
 
@@ -93,10 +107,14 @@ def main(argv: list[str], prog: str = "contirob report") -> int:
                         "(default: nsga2-paper, else nsga2, else any)")  # fmt: skip
     parser.add_argument("--target", default=None, help="target id of that trial (default: first)")
     parser.add_argument("--repeat", type=int, default=0, help="repeat of that trial (default: 0)")
+    parser.add_argument("--studies", type=Path, default=None,
+                        help="folder of the tuning studies, per task (default: "
+                        "configs/methods/tuned)")  # fmt: skip
     args = parser.parse_args(argv)
     try:
         paths = write_report(args.run_dir, args.out, args.method, args.target, args.repeat,
-                             log=lambda m: print(f"{prog}: {m}", file=sys.stderr))  # fmt: skip
+                             log=lambda m: print(f"{prog}: {m}", file=sys.stderr),
+                             studies=args.studies)  # fmt: skip
     except ReportError as exc:
         print(f"{prog}: {exc}", file=sys.stderr)
         return 2
