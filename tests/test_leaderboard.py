@@ -25,16 +25,16 @@ ENV = "ContinuumFitSynthetic-v0"
 
 
 def make_run(folder: Path, budget: int = 40, name: str = "tiny", failed: int = 0) -> Path:
-    """A tiny synthetic run (seconds): random, NSGA-II, CMA-ES, least squares; ``failed``
-    extra trials stored as failures."""
+    """A tiny protocol-1 synthetic run (seconds): random, NSGA-II, CMA-ES, least squares;
+    ``failed`` extra trials stored as failures."""
     methods = [
         {"config": str(METHODS / "random.yaml"), "settings": {"batch": 10}},
         {"config": str(METHODS / "nsga2-paper.yaml"), "settings": {"pop_size": 8, "n_gen": 5}},
         {"config": str(METHODS / "cmaes.yaml")},
         {"config": str(METHODS / "least-squares.yaml")},
     ]
-    cfg = {"name": name, "task": "synthetic", "split": "test", "targets": 3, "repeats": 2,
-           "seed": 0, "budget": budget, "methods": methods}  # fmt: skip
+    cfg = {"name": name, "task": "synthetic", "protocol": 1, "split": "test", "targets": 3,
+           "repeats": 2, "seed": 0, "budget": budget, "methods": methods}  # fmt: skip
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{name}.yaml"
     path.write_text(yaml.safe_dump(cfg))
@@ -307,8 +307,8 @@ def fake_v0(tmp_path):
 def test_paper_task_ratios_scores_and_success_against_the_dataset(fake_v0):
     from contirob_gym import datasets
 
-    cfg = {"name": "paper-tiny", "task": "paper", "split": "test", "targets": 2, "repeats": 2,
-           "seed": 0, "budget": 30,
+    cfg = {"name": "paper-tiny", "task": "paper", "protocol": 1, "split": "test", "targets": 2,
+           "repeats": 2, "seed": 0, "budget": 30,
            "methods": [{"config": str(METHODS / "random.yaml"), "settings": {"batch": 10}},
                        {"config": str(METHODS / "cmaes.yaml")}]}  # fmt: skip
     path = fake_v0 / "paper.yaml"

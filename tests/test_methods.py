@@ -17,7 +17,15 @@ from contirob_gym.tasks import get_task
 ROOT = Path(__file__).resolve().parent.parent
 get_method("random")  # fills the registry
 BLACK_BOX = sorted(n for n, m in REGISTRY.items() if m.cls.kind == "ask-tell")
-TINY = {"least-squares": {"n_starts": 2, "max_nfev": 60}}
+TINY = {
+    "least-squares": {"n_starts": 2, "max_nfev": 60},
+    # the amortised methods' base configs are the paper task's; these trials are synthetic
+    "nearest-neighbour": {"task": "synthetic"},
+    "regressor": {
+        "task": "synthetic",
+        "models": [f"regressor-synthetic.seed{i}.pt" for i in range(3)],
+    },
+}
 
 
 def spec_for(name: str, budget: int = 30, repeat: int = 0) -> TrialSpec:

@@ -198,3 +198,16 @@ def test_noisy_task_senses_a_fixed_reading_and_is_scored_against_the_truth():
     assert res.fitness == pytest.approx(float(truth.mse1 + truth.mse2), rel=1e-12)
     seen = evaluate(np.array(res.coeffs), a, shapes.tcp[4], shapes.length, K=3)
     assert float(seen.mse1) != pytest.approx(float(truth.mse1), rel=1e-3)
+
+
+def test_the_papers_nsga2_runs_at_its_own_budget(tmp_path):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(
+        "name: t\ntask: paper\ntargets: 1\nrepeats: 1\nseed: 0\nbudgets: [20, 50, 200, 1000]\n"
+        f"methods:\n  - {{config: {ROOT}/configs/methods/nsga2-paper.yaml}}\n"
+        f"  - {{config: {ROOT}/configs/methods/nsga2.yaml}}\n"
+    )
+    budgets = {s.method: s.budget for s in plan_trials(load_benchmark_config(cfg))}
+    assert budgets == {"nsga2-paper": 200, "nsga2": 1000}
+    v1 = load_benchmark_config(ROOT / "configs" / "benchmark" / "paper.yaml")
+    assert {s.budget for s in plan_trials(v1) if s.method == "nsga2-paper"} == {200}

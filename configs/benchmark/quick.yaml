@@ -1,13 +1,15 @@
-# The quick benchmark: every method on 10 test shapes of dataset v0 (one-segment robot), 2 seeds,
-# the paper's budget of 200 evaluations. Finishes in well under 2 minutes on 2 cores.
+# The quick benchmark (protocol 2): every method on 10 test shapes of dataset v0 (one-segment
+# robot, the paper task's physical box), 2 seeds, the budget ladder 20/50/200 read off one
+# best-so-far curve per trial. Finishes in well under 2 minutes on 2 cores.
 name: quick
-description: quick check of every budgeted method and the least-squares reference
+description: quick check of every method class and the least-squares reference (protocol 2)
+protocol: 2
 task: paper
 split: test
 targets: 10
 repeats: 2
 seed: 0
-budget: 200
+budgets: [20, 50, 200]
 methods:
   - random
   - nsga2-paper
@@ -15,8 +17,10 @@ methods:
   - cmaes
   - nelder-mead
   - differential-evolution
-  - least-squares
+  - least-squares-fd
   - gauss-newton
   - adam
   - lbfgs
-  - ppo   # trained by: contirob train ppo configs/methods/ppo.yaml
+  - nearest-neighbour
+  - regressor
+  - least-squares

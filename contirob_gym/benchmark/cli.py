@@ -13,7 +13,7 @@ from pathlib import Path
 
 from contirob_gym.benchmark.config import ConfigError, load_benchmark_config, load_method_config
 from contirob_gym.benchmark.executors import EXECUTORS
-from contirob_gym.benchmark.summary import results_table, timing_table
+from contirob_gym.benchmark.summary import read_curves, results_table, timing_table
 
 #: Words a boolean option accepts (compared case-insensitively).
 TRUE_WORDS = ("true", "1", "yes")
@@ -159,7 +159,9 @@ def run_main(argv: list[str], prog: str = "contirob run") -> int:
     print()
     print(f"## {config.name}: {config.task}/{config.split}, budget {config.budget}")
     print()
-    print(results_table(outcome.rows))
+    curves = read_curves(outcome.store_path) if config.protocol == 2 else None
+    print(results_table(outcome.rows, protocol=config.protocol, curves=curves,
+                        budgets=config.budgets))  # fmt: skip
     print()
     print(timing_table(outcome.rows))
     print()

@@ -4,15 +4,23 @@ Two steps, one command:
 
 1. ``contirob leaderboard --export RUN_DIR`` turns a run database (``RUN_DIR/results.sqlite``
    written by ``contirob run``) into the flat raw file ``leaderboards/raw/<run name>.csv``, one
-   row per trial (:mod:`~contirob_gym.leaderboard.export`, :mod:`~contirob_gym.leaderboard.raw`).
-2. ``contirob leaderboard`` reads every ``leaderboards/raw/*.csv`` and writes, per env id,
-   ``leaderboards/<env id>.md`` and ``leaderboards/<env id>.csv``
-   (:mod:`~contirob_gym.leaderboard.tables`, :mod:`~contirob_gym.leaderboard.markdown`).
-   Regeneration from the same raw files is byte-identical; ``--check`` fails when the committed
-   tables are stale.
+   row per trial, in the format of the run's protocol: protocol 1
+   (:mod:`~contirob_gym.leaderboard.export`, :mod:`~contirob_gym.leaderboard.raw`) or protocol 2
+   (:mod:`~contirob_gym.leaderboard.export_v2`, :mod:`~contirob_gym.leaderboard.raw_v2`).
+2. ``contirob leaderboard`` reads every ``leaderboards/raw/*.csv`` (its header row tells the
+   protocol) and writes
 
-Reference optima come from the dataset and the success rule from the env, in one place
-(:mod:`~contirob_gym.leaderboard.reference`).
+   - protocol 1, per env id: ``leaderboards/<env id>.md`` and ``.csv``
+     (:mod:`~contirob_gym.leaderboard.tables`, :mod:`~contirob_gym.leaderboard.markdown`);
+   - protocol 2, per task: ``leaderboards/<task>.md`` and ``.csv``
+     (:mod:`~contirob_gym.leaderboard.board_v2`, statistics from :mod:`contirob_gym.scoring`);
+   - the index ``leaderboards/README.md`` (protocol 2's headline table, links to every page).
+
+   Regeneration from the same raw files is byte-identical; ``--check`` fails when a generated
+   file is stale or missing.
+
+Reference optima come from the dataset and protocol 1's success rule from the env, in one place
+(:mod:`~contirob_gym.leaderboard.reference`); protocol 2's rules are in :mod:`contirob_gym.scoring`.
 """
 
 from __future__ import annotations
@@ -24,16 +32,40 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
+from contirob_gym.leaderboard import raw_v2
+from contirob_gym.leaderboard.board_v2 import INDEX, generate_v2, render_index
 from contirob_gym.leaderboard.export import ExportError, export_run, load_training_cost
 from contirob_gym.leaderboard.markdown import render
-from contirob_gym.leaderboard.raw import RawResultsError, format_value, read_raw
+from contirob_gym.leaderboard.raw import (
+    RawFile,
+    RawResultsError,
+    format_value,
+    header_row,
+    read_raw,
+)
+from contirob_gym.leaderboard.raw_v2 import read_raw_v2
 from contirob_gym.leaderboard.tables import CSV_COLUMNS, aggregate, csv_rows
 
-__all__ = ["ExportError", "RawResultsError", "export_run", "generate", "main", "read_raw"]
+__all__ = ["ExportError", "RawResultsError", "export_run", "generate", "main", "read_any",
+           "read_raw", "read_raw_v2"]  # fmt: skip
+
+
+def read_any(path: str | Path) -> tuple[int, RawFile]:
+    """Read a raw file of either protocol (told apart by its header row): ``(protocol, file)``.
+
+    Raises
+    ------
+    RawResultsError
+        A malformed file, or the header of neither protocol (named as file:line).
+    """
+    if header_row(path) == raw_v2.COLUMNS:
+        return 2, read_raw_v2(path)
+    return 1, read_raw(path)
 
 
 def generate(root: str | Path = "leaderboards") -> dict[Path, str]:
-    """Text of every generated file (``<root>/<env id>.md`` and ``.csv``) from ``<root>/raw``.
+    """Text of every generated file from ``<root>/raw``: protocol 1's ``<root>/<env id>.md`` and
+    ``.csv``, protocol 2's ``<root>/<task>.md`` and ``.csv``, and the index ``<root>/README.md``.
 
     Raises
     ------
@@ -48,9 +80,13 @@ def generate(root: str | Path = "leaderboards") -> dict[Path, str]:
             "`contirob leaderboard --export RUN_DIR`"
         )
     by_env = defaultdict(list)
+    v2_files = []
     for path in paths:
-        raw = read_raw(path)
-        by_env[raw.rows[0]["env_id"]].append(raw)
+        protocol, raw = read_any(path)
+        if protocol == 2:
+            v2_files.append(raw)
+        else:
+            by_env[raw.rows[0]["env_id"]].append(raw)
     out: dict[Path, str] = {}
     for env_id in sorted(by_env):
         files = by_env[env_id]
@@ -62,6 +98,9 @@ def generate(root: str | Path = "leaderboards") -> dict[Path, str]:
         for row in csv_rows(tracks):
             writer.writerow([format_value(v) for v in row])
         out[root / f"{env_id}.csv"] = buf.getvalue()
+    pages, boards = generate_v2(v2_files, root)
+    out.update(pages)
+    out[root / INDEX] = render_index(boards, sorted(by_env))
     return out
 
 
@@ -80,9 +119,10 @@ def main(argv: list[str], prog: str = "contirob leaderboard") -> int:
     ``--check`` finds stale files, 2 on bad input."""
     parser = argparse.ArgumentParser(
         prog=prog,
-        description="Regenerate leaderboards/<env id>.md and .csv from the raw results in "
-        "leaderboards/raw/*.csv (byte-identical for the same raw files), or export a run "
-        "folder's database into a raw file with --export.",
+        description="Regenerate the leaderboards from the raw results in leaderboards/raw/*.csv "
+        "(byte-identical for the same raw files): protocol 1's <env id>.md and .csv, protocol "
+        "2's <task>.md and .csv, and the index README.md; or export a run folder's database "
+        "into a raw file of its protocol with --export.",
     )
     parser.add_argument("--root", type=Path, default=Path("leaderboards"),
                         help="leaderboards folder (default: leaderboards)")  # fmt: skip
@@ -105,14 +145,15 @@ def main(argv: list[str], prog: str = "contirob leaderboard") -> int:
     parser.add_argument(
         "--check",
         action="store_true",
-        help="write nothing; exit 1 if a generated file is missing or stale",
+        help="write nothing; exit 1 if a generated file is missing or stale, or a protocol-2 "
+        "page has no raw results any more",
     )
     args = parser.parse_args(argv)
     try:
         if args.export is not None:
             costs = _parse_costs(args.training_cost, parser)
             path = export_run(args.export, args.root, args.name, costs)
-            rows = read_raw(path).rows
+            rows = read_any(path)[1].rows
             failed = sum(r["status"] != "ok" for r in rows)
             print(f"exported {len(rows)} trials to {path}")
             if failed:
@@ -132,8 +173,21 @@ def main(argv: list[str], prog: str = "contirob leaderboard") -> int:
         else:
             path.write_text(text, encoding="utf-8")
             print(f"wrote {path}")
+    orphans = orphan_pages(args.root, texts)
+    for path in orphans:
+        print(f"{prog}: {'' if args.check else 'warning: '}{path} is a protocol-2 page without "
+              "raw results (its raw file was removed?); delete it or restore the raw file",
+              file=sys.stderr)  # fmt: skip
     if stale:
         for path in stale:
             print(f"{prog}: {path} is stale or missing; run `{prog}`", file=sys.stderr)
-        return 1
-    return 0
+    return 1 if stale or (args.check and orphans) else 0
+
+
+def orphan_pages(root: str | Path, texts: dict[Path, str]) -> list[Path]:
+    """Protocol-2 task pages in ``root`` that no raw file generates any more."""
+    from contirob_gym.tasks import TASKS
+
+    root = Path(root)
+    candidates = (root / f"{task}.{ext}" for task in sorted(TASKS) for ext in ("md", "csv"))
+    return [p for p in candidates if p.is_file() and p not in texts]

@@ -98,7 +98,7 @@ def run_rows(
         curves = {t["key"]: store.curve(t["key"]) for t in trials if t["status"] == "ok"}
     if not trials:
         raise ExportError(f"{run_dir}: the run has no trials")
-    config = yaml.safe_load(invocations[-1]["config"]) if invocations else {}
+    config = stored_config(invocations)
     rows = []
     for t in trials:
         ref = reference(t["task"], t["split"])
@@ -164,6 +164,24 @@ def run_rows(
     return rows, invocations, config
 
 
+def stored_config(invocations: list[dict]) -> dict:
+    """The resolved config of a run's last invocation (``{}`` for a run without any)."""
+    return yaml.safe_load(invocations[-1]["config"]) if invocations else {}
+
+
+def run_protocol(config: dict) -> int:
+    """Benchmark protocol of a run's resolved config (runs from before protocol 2 carry no
+    ``protocol`` key: protocol 1)."""
+    return int(config.get("protocol", 1))
+
+
+def _stem(name: str | None, config: dict, run_dir: Path) -> str:
+    name = name or str(config.get("name") or run_dir.name)
+    if not name or "/" in name or name.startswith("."):
+        raise ExportError(f"name must be a plain file stem, got {name!r}")
+    return name
+
+
 def export_run(
     run_dir: str | Path,
     root: str | Path = "leaderboards",
@@ -171,6 +189,10 @@ def export_run(
     training_costs: dict[str, tuple[int | None, float | None]] | None = None,
 ) -> Path:
     """Write ``<root>/raw/<name>.csv`` from a run folder; returns its path.
+
+    The run's stored config decides the format: protocol 1 (this module's rows,
+    :data:`~contirob_gym.leaderboard.raw.COLUMNS`) or protocol 2
+    (:mod:`~contirob_gym.leaderboard.export_v2`, :data:`~contirob_gym.leaderboard.raw_v2.COLUMNS`).
 
     Parameters
     ----------
@@ -181,7 +203,8 @@ def export_run(
     name : str, optional
         File stem (default: the run config's ``name``, else the folder name).
     training_costs : dict, optional
-        Method label -> ``(env steps, seconds)`` of training, for learned methods.
+        Method label -> ``(env steps, seconds)`` of training, for learned (amortised) methods;
+        protocol 2 otherwise asks the method's ``training_cost(settings)``.
 
     Raises
     ------
@@ -191,10 +214,15 @@ def export_run(
         The rows do not make a valid raw file (e.g. a run that mixes run seeds).
     """
     run_dir = Path(run_dir)
+    with open_run(run_dir) as store:
+        config = stored_config(store.invocations())
+        if run_protocol(config) == 2:
+            from contirob_gym.leaderboard.export_v2 import run_rows_v2, write_export_v2
+
+            rows, invocations = run_rows_v2(run_dir, store, training_costs)
+            return write_export_v2(run_dir, rows, invocations, root, _stem(name, config, run_dir))
     rows, invocations, config = run_rows(run_dir, training_costs)
-    name = name or str(config.get("name") or run_dir.name)
-    if not name or "/" in name or name.startswith("."):
-        raise ExportError(f"name must be a plain file stem, got {name!r}")
+    name = _stem(name, config, run_dir)
     provenance = [
         {k: inv[k] for k in ("started", "command", "config_hash")}
         | {"versions": json.loads(inv["versions"])}

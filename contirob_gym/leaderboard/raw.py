@@ -75,20 +75,58 @@ def sort_key(row: dict) -> tuple:
     return (row["label"], row["config_hash"], row["target_index"], row["repeat"])
 
 
-def write_raw(path: Path, rows: list[dict], header: list[str], invocations: list[dict]) -> Path:
-    """Write a raw file (rows sorted by :func:`sort_key`; ``header`` are comment lines)."""
+def write_raw(
+    path: Path,
+    rows: list[dict],
+    header: list[str],
+    invocations: list[dict],
+    columns: tuple[str, ...] = COLUMNS,
+) -> Path:
+    """Write a raw file (rows sorted by :func:`sort_key`; ``header`` are comment lines;
+    ``columns``: the protocol's, :data:`COLUMNS` for protocol 1)."""
     buf = io.StringIO()
     for line in header:
         buf.write(COMMENT + line.replace("\n", " ") + "\n")
     for inv in invocations:
         buf.write(INVOCATION + json.dumps(inv, sort_keys=True) + "\n")
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(COLUMNS)
+    writer.writerow(columns)
     for row in sorted(rows, key=sort_key):
-        writer.writerow([format_value(row[c]) for c in COLUMNS])
+        writer.writerow([format_value(row[c]) for c in columns])
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(buf.getvalue(), encoding="utf-8")
     return path
+
+
+def read_preamble(path: Path) -> tuple[list[str], int, list[dict]]:
+    """A raw file's lines, the index of its header row and its invocations (comment lines).
+
+    Raises
+    ------
+    RawResultsError
+        Missing file, an invocation that is not JSON, no header row.
+    """
+    if not path.is_file():
+        raise RawResultsError(f"{path}: raw results file not found")
+    lines = path.read_text(encoding="utf-8").splitlines()
+    invocations = []
+    n = 0
+    while n < len(lines) and lines[n].startswith("#"):
+        if lines[n].startswith(INVOCATION):
+            try:
+                invocations.append(json.loads(lines[n][len(INVOCATION) :]))
+            except json.JSONDecodeError as exc:
+                raise RawResultsError(f"{path}:{n + 1}: invocation is not JSON: {exc}") from None
+        n += 1
+    if n == len(lines):
+        raise RawResultsError(f"{path}:{n + 1}: no header row")
+    return lines, n, invocations
+
+
+def header_row(path: str | Path) -> tuple[str, ...]:
+    """The header row (column names) of a raw file, for telling protocols apart."""
+    lines, n, _ = read_preamble(Path(path))
+    return tuple(next(csv.reader([lines[n]])))
 
 
 def _parse(col: str, text: str, where: str):
@@ -150,11 +188,16 @@ def _check_row(row: dict, where: str) -> None:
         raise RawResultsError(f"{where}: training cost given for a method that is not learned")
 
 
-def _check_reference(row: dict, where: str) -> None:
-    try:
-        ref = reference(row["task"], row["split"])
-    except ValueError as exc:
-        raise RawResultsError(f"{where}: {exc}") from None
+def _check_reference(row: dict, where: str, refs: dict | None = None) -> None:
+    key = (row["task"], row["split"])
+    ref = None if refs is None else refs.get(key)
+    if ref is None:
+        try:
+            ref = reference(*key)
+        except ValueError as exc:
+            raise RawResultsError(f"{where}: {exc}") from None
+        if refs is not None:  # one look-up per file: the dataset cannot change during a read
+            refs[key] = ref
     for col, want in (("env_id", ref.env_id), ("dataset", ref.dataset),
                       ("dataset_checksum", ref.checksum), ("K", ref.K)):  # fmt: skip
         if row[col] != want:
@@ -185,20 +228,8 @@ def read_raw(path: str | Path) -> RawFile:
         The first malformed line, as ``file:line: what is wrong``.
     """
     path = Path(path)
-    if not path.is_file():
-        raise RawResultsError(f"{path}: raw results file not found")
-    lines = path.read_text(encoding="utf-8").splitlines()
-    out = RawFile(path, [])
-    n = 0
-    while n < len(lines) and lines[n].startswith("#"):
-        if lines[n].startswith(INVOCATION):
-            try:
-                out.invocations.append(json.loads(lines[n][len(INVOCATION) :]))
-            except json.JSONDecodeError as exc:
-                raise RawResultsError(f"{path}:{n + 1}: invocation is not JSON: {exc}") from None
-        n += 1
-    if n == len(lines):
-        raise RawResultsError(f"{path}:{n + 1}: no header row")
+    lines, n, invocations = read_preamble(path)
+    out = RawFile(path, [], invocations)
     reader = csv.reader(lines[n:])
     header = next(reader)
     if tuple(header) != COLUMNS:
@@ -208,6 +239,7 @@ def read_raw(path: str | Path) -> RawFile:
         )
     first: dict | None = None
     seen: set[tuple] = set()
+    refs: dict = {}
     for values in reader:
         offset = n + reader.line_num
         where = f"{path}:{offset}"
@@ -224,7 +256,7 @@ def read_raw(path: str | Path) -> RawFile:
                     f"{where}: {col} {row[col]!r} differs from {first[col]!r} of the file's first "
                     "row: one raw file holds one run of one protocol"
                 )
-        _check_reference(row, where)
+        _check_reference(row, where, refs)
         key = (row["label"], row["config_hash"], row["target_id"], row["repeat"])
         if key in seen:
             raise RawResultsError(f"{where}: duplicate trial {key}")

@@ -1,5 +1,8 @@
 """The leaderboard's one source of reference facts: optima, success threshold, env id, checksums.
 
+Protocol 1 (:func:`reference`, the ``-v0`` env pages) and protocol 2 (:func:`task_reference`, the
+per-task pages; its success rule and targets are in :mod:`contirob_gym.scoring`).
+
 Nothing here is a table of numbers: every reference optimum is read from the dataset
 (``task.targets(split).optimum(task.K)``, DESIGN.md section 3), the success threshold from the
 environment's own defaults (``ContinuumFitEnv(success_factor=1.1, success_atol=1e-6)`` and the
@@ -18,11 +21,13 @@ from __future__ import annotations
 import functools
 import hashlib
 import inspect
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from contirob_gym import datasets
+from contirob_gym.scoring import first_evaluation
 from contirob_gym.tasks import get_task
 
 #: Version of the raw-results format and scoring protocol; a file of another protocol is refused.
@@ -154,7 +159,93 @@ def first_reaching(curve: list[tuple], threshold: float) -> int | None:
     threshold : float
         Target fitness.
     """
-    for point in curve:
-        if point[1] <= threshold:
-            return int(point[0])
-    return None
+    at = first_evaluation(curve, lambda p: p[1] <= threshold)
+    return None if math.isinf(at) else int(at)
+
+
+# --- protocol 2 ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TaskReference:
+    """Reference facts of a protocol-2 task's split (DESIGN.md section 5).
+
+    Attributes
+    ----------
+    task : str
+        Protocol-2 task name (:data:`contirob_gym.tasks.TASKS`).
+    dataset : str
+        Dataset version (``"v0"``, ...) or ``"synthetic"``.
+    checksum : str
+        :func:`shapes_checksum` of the split.
+    split : str
+        Split of the targets.
+    K : int
+        Modes per axis of the fitted model.
+    length : float
+        Backbone length ``L``, m (1 for the synthetic task).
+    box : str
+        ``"physical"`` or ``"wide"``.
+    half_widths : tuple of float, shape (2K,)
+        Half-widths of the task's coefficient box, radians.
+    sensor_noise : float
+        Standard deviation of the sensed division points, units of ``L``.
+    ids : tuple of str, shape (n,)
+        Target ids in split order.
+    optimum : ndarray, shape (n,)
+        Reference optimum ``MSE1 + MSE2`` of every target (read-only).
+    """
+
+    task: str
+    dataset: str
+    checksum: str
+    split: str
+    K: int
+    length: float
+    box: str
+    half_widths: tuple[float, ...]
+    sensor_noise: float
+    ids: tuple[str, ...]
+    optimum: np.ndarray
+
+    @functools.cached_property
+    def index(self) -> dict[str, int]:
+        """Target id -> row in the split."""
+        return {t: i for i, t in enumerate(self.ids)}
+
+    def optimum_of(self, target_id: str) -> float:
+        """Reference optimum of a target (``KeyError`` if the id is not in the split)."""
+        return float(self.optimum[self.index[target_id]])
+
+
+def task_reference(task: str, split: str = "test") -> TaskReference:
+    """The :class:`TaskReference` of a protocol-2 task's split (memoised in the dataset cache).
+
+    Raises
+    ------
+    ValueError
+        Unknown protocol-2 task or split, or a dataset without an optimum at the task's ``K``.
+    """
+    return datasets.cached(
+        ("leaderboard.task_reference", task, split), lambda: _task_reference(task, split)
+    )
+
+
+def _task_reference(task: str, split: str) -> TaskReference:
+    t = get_task(task, protocol=2)
+    shapes = t.targets(split)
+    optimum = np.array(shapes.optimum(t.K).fitness, dtype=np.float64)
+    optimum.flags.writeable = False
+    return TaskReference(
+        task=task,
+        dataset=t.dataset,
+        checksum=shapes_checksum(shapes),
+        split=split,
+        K=t.K,
+        length=float(shapes.length),
+        box=t.box,
+        half_widths=tuple(float(h) for h in t.bounds()[1]),
+        sensor_noise=float(t.sensor_noise),
+        ids=tuple(str(i.item()) for i in shapes.ids),
+        optimum=optimum,
+    )

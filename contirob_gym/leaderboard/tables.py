@@ -6,7 +6,9 @@ of different dataset versions, budgets or protocols never share a statistic. Per
 (DESIGN.md section 5):
 
 - median fitness ``MSE1 + MSE2`` and interquartile mean (``scipy.stats.trim_mean(x, 0.25)``) with
-  a 95 % percentile bootstrap confidence interval (``scipy.stats.bootstrap``, fixed seed),
+  a 95 % percentile bootstrap confidence interval (``scipy.stats.bootstrap``, fixed seed), over
+  trials (protocol 1's rule; :func:`contirob_gym.scoring.iqm` and
+  :func:`~contirob_gym.scoring.bootstrap_ci` with its frozen constants),
 - median ratio ``fitness / optimum`` (undefined, "n/a", when an optimum is 0),
 - normalised score ``(f_random - f) / (f_random - f_opt)`` per trial, with ``f_random`` the mean
   fitness of the same raw file's ``random`` trials on the same target at the same budget
@@ -23,19 +25,20 @@ from collections import defaultdict
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 
 from contirob_gym.leaderboard.raw import RawFile, RawResultsError
 from contirob_gym.leaderboard.reference import reference
+from contirob_gym.scoring import V1_BOOTSTRAP_SEED, V1_CONFIDENCE, V1_N_RESAMPLES, bootstrap_ci, iqm
 
 #: Columns in which two copies of one trial (in two raw files) must agree; wall time may differ.
 SAME_TRIAL = ("status", "mse1", "mse2", "fitness", "optimum", "evaluations", "evals_to_2x",
               "train_steps", "train_time")  # fmt: skip
 #: Registry name of the method defining score 0.
 FLOOR_METHOD = "random"
-N_RESAMPLES = 10_000
-BOOTSTRAP_SEED = 0
-CONFIDENCE = 0.95
+#: Protocol 1's frozen bootstrap (:mod:`contirob_gym.scoring`): over trials, not targets.
+N_RESAMPLES = V1_N_RESAMPLES
+BOOTSTRAP_SEED = V1_BOOTSTRAP_SEED
+CONFIDENCE = V1_CONFIDENCE
 
 
 @dataclass
@@ -65,23 +68,12 @@ class Entry:
         return self.successes / self.trials if self.trials else 0.0
 
 
-def iqm(x: np.ndarray, axis: int = -1) -> np.ndarray:
-    """Interquartile mean: the mean of the middle 50 % (``scipy.stats.trim_mean(x, 0.25)``)."""
-    return stats.trim_mean(x, 0.25, axis=axis)
-
-
 def iqm_ci(x: np.ndarray) -> tuple[float, float] | None:
-    """95 % percentile-bootstrap interval of the IQM (``None`` for fewer than 3 values)."""
-    x = np.asarray(x, dtype=np.float64)
-    if x.size < 3:
-        return None
-    if np.ptp(x) == 0:
-        return float(x[0]), float(x[0])
-    res = stats.bootstrap(
-        (x,), iqm, n_resamples=N_RESAMPLES, confidence_level=CONFIDENCE, method="percentile",
-        batch=1000, rng=np.random.default_rng(BOOTSTRAP_SEED),
-    )  # fmt: skip
-    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+    """95 % percentile-bootstrap interval of the IQM over trials (``None`` for fewer than 3
+    values): :func:`contirob_gym.scoring.bootstrap_ci` with protocol 1's constants."""
+    return bootstrap_ci(
+        x, iqm, n_resamples=N_RESAMPLES, seed=BOOTSTRAP_SEED, confidence=CONFIDENCE, batch=1000
+    )
 
 
 def track_key(row: dict) -> tuple:

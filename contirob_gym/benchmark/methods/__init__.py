@@ -4,6 +4,7 @@ See :data:`contirob_gym.benchmark.protocol.REGISTRY` and ``contirob_gym.benchmar
 """
 
 from contirob_gym.benchmark.methods import (  # noqa: F401  (registration side effects)
+    amortised,
     cmaes,
     differential_evolution,
     gradient,

@@ -64,6 +64,7 @@ class NelderMead(RecastOptimizer):
         if out.get("simplex_size") is None:
             out.pop("simplex_size", None)
         return out
+
     #: Initial simplex from 0.2 % to half the box width (null, the default, is scipy's, which
     #: is tiny at the straight rod); the first start; Gao & Han's adaptive coefficients.
     search_space: ClassVar[dict[str, Param]] = {
