@@ -1,8 +1,9 @@
 """Write protocol 2's benchmark configs, one per task: ``configs/benchmark/v2/<task>.yaml``.
 
 Every method of the registry that applies to the task, at its default settings, plus its tuned
-row where ``contirob tune`` has written ``configs/methods/tuned/<base task>/<stem>.yaml`` (the
-leaderboard lists both, DESIGN.md section 5). The amortised methods use the configs trained on
+row where ``contirob tune`` has written ``configs/methods/tuned/<task>/<stem>.yaml`` (the
+leaderboard lists both, DESIGN.md section 5), unless tuning kept the default settings (the tuned
+config says so; its row would repeat the default one). The amortised methods use the configs trained on
 the task's train split (a ``-wide`` task shares its base task's shapes, hence its models). The
 unbudgeted multi-start ``least-squares`` reference is listed last, as the optimum's provenance.
 
@@ -36,6 +37,23 @@ def _suffix(base: str) -> str:
     return "" if base == "paper" else f"-{base}"
 
 
+def _same_settings(default: Path, tuned: Path) -> bool:
+    """Whether tuning kept the default settings (its row would repeat the default row)."""
+    from contirob_gym.benchmark.config import load_method_config
+
+    return load_method_config(default).settings == load_method_config(tuned).settings
+
+
+def _trained(config: Path) -> bool:
+    """Whether a PPO config exists and every model it lists is trained."""
+    if not config.is_file():
+        return False
+    import yaml
+
+    models = yaml.safe_load(config.read_text())["settings"].get("models") or []
+    return bool(models) and all((config.parent / m).is_file() for m in models)
+
+
 def entries(task: str) -> list[str]:
     """The YAML lines of the ``methods`` list of ``task``'s config."""
     base = task.removesuffix("-wide")
@@ -43,7 +61,7 @@ def entries(task: str) -> list[str]:
     for stem in GENERIC:
         lines.append(f"  - {{config: ../../methods/{stem}.yaml, label: {stem}}}")
         tuned = METHODS / "tuned" / task / f"{stem}.yaml"
-        if tuned.is_file():
+        if tuned.is_file() and not _same_settings(METHODS / f"{stem}.yaml", tuned):
             lines.append(
                 f"  - {{config: ../../methods/tuned/{task}/{stem}.yaml, label: {stem}-tuned}}"
             )
@@ -52,11 +70,11 @@ def entries(task: str) -> list[str]:
         if path.is_file():
             lines.append(f"  - {{config: ../../methods/{path.name}, label: {stem}}}")
     ppo = METHODS / f"ppo-{base}.yaml"
-    if ppo.is_file() and task == base:
+    if task == base and _trained(ppo):
         lines.append(f"  - {{config: ../../methods/{ppo.name}, label: ppo}}")
-        tuned = METHODS / "tuned" / base / ppo.name
-        if tuned.is_file():
-            lines.append(f"  - {{config: ../../methods/tuned/{base}/{ppo.name}, label: ppo-tuned}}")
+    tuned = METHODS / "tuned" / base / ppo.name
+    if task == base and _trained(tuned):
+        lines.append(f"  - {{config: ../../methods/tuned/{base}/{ppo.name}, label: ppo-tuned}}")
     lines.append("  - {config: ../../methods/least-squares.yaml, label: least-squares-reference}")
     return lines
 

@@ -1,0 +1,16 @@
+# Tuned settings of configs/methods/cmaes.yaml (cmaes) on task noisy,
+# written by `contirob tune` (contirob_gym.benchmark.tuning; DESIGN.md section 5).
+# Seeded Optuna TPE (seed 0), 30 trials (0 failed);
+# study cmaes@noisy in cmaes.study.sqlite. Each trial: the first 20 targets
+# of the val split (never test) x 2 seeds at a budget of 200 evaluations.
+# Objective: mean over targets of the per-target mean over seeds of
+#   log10(max(f, 1e-300) / max(optimum, 1e-12)), f the final fitness (lower is better).
+# Default settings (trial 0): 5.3084; tuned (trial 27): 4.7559.
+# Changed from the default: sigma0, popsize.
+method: cmaes
+description: CMA-ES (cma), x0 = straight rod, sigma0 as a fraction of the box width;
+  tuned on noisy/val
+settings:
+  sigma0: 0.01755210960166771
+  popsize: 5
+  x0: center

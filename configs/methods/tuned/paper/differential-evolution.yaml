@@ -1,0 +1,17 @@
+# Tuned settings of configs/methods/differential-evolution.yaml (differential-evolution) on task paper,
+# written by `contirob tune` (contirob_gym.benchmark.tuning; DESIGN.md section 5).
+# Seeded Optuna TPE (seed 0), 30 trials (0 failed);
+# study differential-evolution@paper in differential-evolution.study.sqlite. Each trial: the first 20 targets
+# of the val split (never test) x 2 seeds at a budget of 200 evaluations.
+# Objective: mean over targets of the per-target mean over seeds of
+#   log10(max(f, 1e-300) / max(optimum, 1e-12)), f the final fitness (lower is better).
+# Default settings (trial 0): 5.4602; tuned (trial 28): 4.3428.
+# Changed from the default: popsize, mutation, recombination.
+method: differential-evolution
+description: differential-evolution; tuned on paper/val
+settings:
+  popsize: 1
+  strategy: best1bin
+  mutation: 0.6422336892556915
+  recombination: 0.6976419369154081
+  init: latinhypercube

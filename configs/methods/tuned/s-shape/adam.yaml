@@ -1,0 +1,15 @@
+# Tuned settings of configs/methods/adam.yaml (adam) on task s-shape,
+# written by `contirob tune` (contirob_gym.benchmark.tuning; DESIGN.md section 5).
+# Seeded Optuna TPE (seed 0), 30 trials (0 failed);
+# study adam@s-shape in adam.study.sqlite. Each trial: the first 20 targets
+# of the val split (never test) x 1 seed at a budget of 200 evaluations.
+# Objective: mean over targets of the per-target mean over seeds of
+#   log10(max(f, 1e-300) / max(optimum, 1e-12)), f the final fitness (lower is better).
+# Default settings (trial 0): 3.6489; tuned (trial 20): 1.0382.
+# Changed from the default: lr, beta1.
+method: adam
+description: adam; tuned on s-shape/val
+settings:
+  lr: 0.44481912773065735
+  beta1: 0.5798482773745266
+  beta2: 0.999
