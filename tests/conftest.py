@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 import contirob_gym.datasets as datasets
@@ -14,3 +16,14 @@ def fake_v0(tmp_path):
     write_fake_dataset(tmp_path)
     with datasets.use_data_dir(tmp_path):
         yield tmp_path
+
+
+@pytest.fixture
+def board(run_dir, tmp_path) -> Path:
+    """A leaderboards folder holding the export of the requesting module's ``run_dir`` (the
+    leaderboard tests of each protocol define theirs)."""
+    from contirob_gym.leaderboard import export_run
+
+    root = tmp_path / "leaderboards"
+    export_run(run_dir, root)
+    return root

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -12,15 +11,21 @@ import pytest
 import yaml
 from scipy import stats
 
-from contirob_gym.benchmark import RunStore, load_benchmark_config, plan_trials, run_benchmark
-from contirob_gym.benchmark.runner import TrialResult
+from contirob_gym.benchmark import RunStore, load_benchmark_config, run_benchmark
 from contirob_gym.leaderboard import RawResultsError, export_run, generate, main, read_raw
 from contirob_gym.leaderboard.export import ExportError, load_training_cost
 from contirob_gym.leaderboard.raw import COLUMNS
 from contirob_gym.leaderboard.reference import first_reaching, reference
+from tests._leaderboard_helpers import (
+    METHODS,
+    check_copy_counts_once,
+    check_malformed,
+    check_regeneration,
+    first_data_line,
+    rewrite,
+    run_tiny,
+)
 
-ROOT = Path(__file__).resolve().parent.parent
-METHODS = ROOT / "configs" / "methods"
 ENV = "ContinuumFitSynthetic-v0"
 
 
@@ -35,20 +40,7 @@ def make_run(folder: Path, budget: int = 40, name: str = "tiny", failed: int = 0
     ]
     cfg = {"name": name, "task": "synthetic", "protocol": 1, "split": "test", "targets": 3,
            "repeats": 2, "seed": 0, "budget": budget, "methods": methods}  # fmt: skip
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{name}.yaml"
-    path.write_text(yaml.safe_dump(cfg))
-    config = load_benchmark_config(path)
-    run_dir = folder / f"run-{name}"
-    run_benchmark(config, run_dir, "serial", 1, f"contirob run {name}.yaml", progress=False)
-    if failed:
-        spec = plan_trials(config)[0]
-        with RunStore(run_dir / "results.sqlite") as store:
-            for k in range(failed):
-                bad = type(spec)(**{**spec.__dict__, "repeat": 100 + k})
-                err = "Traceback (most recent call last):\n  ...\nRuntimeError: solver diverged"
-                store.write(bad, TrialResult(key=bad.key, status="failed", error=err))
-    return run_dir
+    return run_tiny(folder, cfg, protocol=1, failed=failed)
 
 
 @pytest.fixture(scope="module")
@@ -56,31 +48,9 @@ def run_dir(tmp_path_factory) -> Path:
     return make_run(tmp_path_factory.mktemp("runs"), failed=1)
 
 
-@pytest.fixture
-def board(run_dir, tmp_path) -> Path:
-    """A leaderboards folder holding the export of the module's run."""
-    root = tmp_path / "leaderboards"
-    export_run(run_dir, root)
-    return root
-
-
 def table_rows(root: Path) -> dict[tuple, dict]:
     text = generate(root)[root / f"{ENV}.csv"]
     return {(r["label"], r["budget"]): r for r in csv.DictReader(text.splitlines())}
-
-
-def rewrite(path: Path, line: int, col: str, value: str) -> None:
-    """Set column ``col`` of (1-based) ``line`` of a raw file."""
-    lines = path.read_text().splitlines()
-    row = next(csv.reader([lines[line - 1]]))
-    row[COLUMNS.index(col)] = value
-    lines[line - 1] = ",".join(row)
-    path.write_text("\n".join(lines) + "\n")
-
-
-def first_data_line(path: Path) -> int:
-    lines = path.read_text().splitlines()
-    return next(i for i, ln in enumerate(lines, 1) if not ln.startswith("#")) + 1
 
 
 # --- export --------------------------------------------------------------------------------------
@@ -155,16 +125,7 @@ def test_training_cost_for_a_method_that_is_not_learned_is_refused(run_dir, tmp_
 
 
 def test_regeneration_is_byte_identical_and_check_detects_staleness(board, capsys):
-    first = generate(board)
-    assert first == generate(board)
-    assert main(["--root", str(board)]) == 0
-    md = board / f"{ENV}.md"
-    before = md.read_bytes()
-    assert main(["--root", str(board)]) == 0 and md.read_bytes() == before
-    assert main(["--root", str(board), "--check"]) == 0
-    md.write_text(md.read_text().replace("cmaes", "cma-es"))
-    assert main(["--root", str(board), "--check"]) == 1
-    assert "stale" in capsys.readouterr().err
+    assert "stale" in check_regeneration(board, board / f"{ENV}.md", capsys)
 
 
 def test_header_states_the_protocol(board, run_dir):
@@ -250,13 +211,7 @@ def test_budgets_are_separate_tracks(board, tmp_path_factory):
 )
 def test_malformed_row_names_file_and_line(board, col, value, offset, message, capsys):
     path = board / "raw" / "tiny.csv"
-    line = first_data_line(path) + offset
-    rewrite(path, line, col, value)
-    with pytest.raises(RawResultsError, match=message) as err:
-        generate(board)
-    assert str(err.value).startswith(f"{path}:{line}:")
-    assert main(["--root", str(board)]) == 2
-    assert f"{path}:{line}:" in capsys.readouterr().err
+    check_malformed(board, path, first_data_line(path) + offset, col, value, message, capsys)
 
 
 def test_optimum_differing_from_the_dataset_is_refused(board):
@@ -281,16 +236,7 @@ def test_header_of_another_protocol_and_empty_files(board, tmp_path):
 
 
 def test_the_same_trial_in_two_files_counts_once_and_must_agree(board):
-    before = table_rows(board)
-    copy = board / "raw" / "tiny-copy.csv"
-    shutil.copy(board / "raw" / "tiny.csv", copy)
-    assert table_rows(board) == before
-    line = first_data_line(copy)
-    rewrite(copy, line, "evaluations", "39")
-    with pytest.raises(
-        RawResultsError, match=f"tiny.csv:{line}: trial .* other \\['evaluations'\\]"
-    ):
-        generate(board)
+    check_copy_counts_once(board, "tiny", table_rows, first_data_line, "39")
 
 
 @pytest.fixture

@@ -4,26 +4,29 @@ from __future__ import annotations
 
 import csv
 import math
-import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 from contirob_gym import scoring
-from contirob_gym.benchmark import RunStore, load_benchmark_config, plan_trials, run_benchmark
+from contirob_gym.benchmark import RunStore
 from contirob_gym.benchmark.protocol import get_method
-from contirob_gym.benchmark.runner import TrialResult
 from contirob_gym.benchmark.summary import read_curves, results_table, summarise
 from contirob_gym.kinematics import JACOBIAN_COST
 from contirob_gym.leaderboard import RawResultsError, export_run, generate, main, read_any
 from contirob_gym.leaderboard.raw_v2 import COLUMNS, RMS_COLUMNS, read_raw_v2, write_raw_v2
 from contirob_gym.leaderboard.reference import task_reference
 from contirob_gym.tasks import get_task
+from tests._leaderboard_helpers import (
+    METHODS,
+    ROOT,
+    check_copy_counts_once,
+    check_malformed,
+    check_regeneration,
+    run_tiny,
+)
 
-ROOT = Path(__file__).resolve().parent.parent
-METHODS = ROOT / "configs" / "methods"
 TASK = "synthetic"
 
 
@@ -38,21 +41,7 @@ def make_run(folder: Path, name: str = "tiny2", budget: int = 50, failed: int = 
     ]
     cfg = {"name": name, "task": TASK, "split": "test", "targets": 3, "repeats": 2, "seed": 0,
            "budget": budget, "methods": methods}  # fmt: skip
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{name}.yaml"
-    path.write_text(yaml.safe_dump(cfg))
-    config = load_benchmark_config(path)
-    assert config.protocol == 2
-    run_dir = folder / f"run-{name}"
-    run_benchmark(config, run_dir, "serial", 1, f"contirob run {name}.yaml", progress=False)
-    if failed:
-        spec = plan_trials(config)[0]
-        with RunStore(run_dir / "results.sqlite") as store:
-            for k in range(failed):
-                bad = type(spec)(**{**spec.__dict__, "repeat": 100 + k})
-                err = "Traceback (most recent call last):\n  ...\nRuntimeError: solver diverged"
-                store.write(bad, TrialResult(key=bad.key, status="failed", error=err))
-    return run_dir
+    return run_tiny(folder, cfg, protocol=2, failed=failed)
 
 
 @pytest.fixture(scope="module")
@@ -60,28 +49,8 @@ def run_dir(tmp_path_factory) -> Path:
     return make_run(tmp_path_factory.mktemp("runs2"), failed=1)
 
 
-@pytest.fixture
-def board(run_dir, tmp_path) -> Path:
-    root = tmp_path / "leaderboards"
-    export_run(run_dir, root)
-    return root
-
-
 def page_rows(root: Path, task: str = TASK) -> list[dict]:
     return list(csv.DictReader(generate(root)[root / f"{task}.csv"].splitlines()))
-
-
-def first_data_line(path: Path) -> int:
-    lines = path.read_text().splitlines()
-    return next(i for i, ln in enumerate(lines, 1) if not ln.startswith("#")) + 1
-
-
-def rewrite(path: Path, line: int, col: str, value: str) -> None:
-    lines = path.read_text().splitlines()
-    row = next(csv.reader([lines[line - 1]]))
-    row[COLUMNS.index(col)] = value
-    lines[line - 1] = ",".join(row)
-    path.write_text("\n".join(lines) + "\n")
 
 
 def line_of(path: Path, pred) -> int:
@@ -174,17 +143,9 @@ def test_a_protocol_1_run_still_exports_protocol_1_and_the_index_lists_its_page(
 
 
 def test_regeneration_is_byte_identical_and_check_detects_staleness(board, capsys):
-    first = generate(board)
-    assert set(first) == {board / "synthetic.md", board / "synthetic.csv", board / "README.md"}
-    assert first == generate(board)
-    assert main(["--root", str(board)]) == 0
-    md = board / "synthetic.md"
-    before = md.read_bytes()
-    assert main(["--root", str(board)]) == 0 and md.read_bytes() == before
-    assert main(["--root", str(board), "--check"]) == 0
-    md.write_text(md.read_text().replace("cmaes", "cma-es"))
-    assert main(["--root", str(board), "--check"]) == 1
-    assert "synthetic.md is stale" in capsys.readouterr().err
+    assert set(generate(board)) == {board / "synthetic.md", board / "synthetic.csv",
+                                    board / "README.md"}  # fmt: skip
+    assert "synthetic.md is stale" in check_regeneration(board, board / "synthetic.md", capsys)
     assert main(["--root", str(board)]) == 0
     (board / "README.md").unlink()
     assert main(["--root", str(board), "--check"]) == 1
@@ -295,14 +256,10 @@ def test_bootstrap_over_targets_is_invariant_to_copying_each_targets_trials(boar
 
 
 def test_the_same_trial_in_two_files_counts_once_and_must_agree(board):
-    before = page_rows(board)
-    copy = board / "raw" / "tiny2-copy.csv"
-    shutil.copy(board / "raw" / "tiny2.csv", copy)
-    assert page_rows(board) == before
-    line = line_of(copy, lambda r: r["label"] == "cmaes")
-    rewrite(copy, line, "evaluations", "49")
-    with pytest.raises(RawResultsError, match=r"tiny2.csv:\d+: trial .* other \['evaluations'\]"):
-        generate(board)
+    def cmaes(path: Path) -> int:
+        return line_of(path, lambda r: r["label"] == "cmaes")
+
+    check_copy_counts_once(board, "tiny2", page_rows, cmaes, "49")
 
 
 # --- strict reader -------------------------------------------------------------------------------
@@ -344,12 +301,7 @@ def test_malformed_row_names_file_and_line(board, pick, col, value, message, cap
     line = line_of(path, pick)
     if col == "run_seed":
         line = line_of(path, lambda r: r["repeat"] == 1)  # not the first row
-    rewrite(path, line, col, value)
-    with pytest.raises(RawResultsError, match=message) as err:
-        generate(board)
-    assert str(err.value).startswith(f"{path}:{line}:")
-    assert main(["--root", str(board)]) == 2
-    assert f"{path}:{line}:" in capsys.readouterr().err
+    check_malformed(board, path, line, col, value, message, capsys)
 
 
 def test_header_of_another_protocol_is_refused(board):

@@ -11,7 +11,11 @@ import typing
 from collections.abc import Callable
 from pathlib import Path
 
-from contirob_gym.benchmark.config import ConfigError, load_benchmark_config, load_method_config
+from contirob_gym.benchmark.config import (
+    ConfigError,
+    load_benchmark_config,
+    load_method_config_or_report,
+)
 from contirob_gym.benchmark.executors import EXECUTORS
 from contirob_gym.benchmark.summary import read_curves, results_table, timing_table
 
@@ -191,10 +195,8 @@ def train_ppo_main(argv: list[str], prog: str = "contirob train ppo") -> int:
                         help="override train.total_timesteps (for smoke tests)")  # fmt: skip
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = parser.parse_args(argv)
-    try:
-        entry = load_method_config(args.config)
-    except ConfigError as exc:
-        print(f"{prog}: {exc}", file=sys.stderr)
+    entry = load_method_config_or_report(args.config, prog)
+    if entry is None:
         return 2
     if entry.method != "ppo":
         print(f"{prog}: {args.config}: method must be 'ppo', got {entry.method!r}", file=sys.stderr)

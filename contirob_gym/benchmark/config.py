@@ -28,6 +28,7 @@ Any unknown or misspelt key raises :class:`ConfigError` naming the key and the f
 from __future__ import annotations
 
 import dataclasses
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -94,6 +95,30 @@ def load_method_config(
     elif train_cls is not None:
         train = validate_settings(train_cls, {}, "train", path)
     return MethodEntry(label or info.name, info.name, resolved, str(path), train)
+
+
+def load_method_config_or_report(path: str | Path, prog: str) -> MethodEntry | None:
+    """:func:`load_method_config` for a command-line entry point: the entry, or ``None`` after
+    printing the :class:`ConfigError` as ``<prog>: <message>`` on stderr (the command then
+    exits with status 2).
+
+    Parameters
+    ----------
+    path : str or Path
+        The method config.
+    prog : str
+        The command's name, prefixed to the message.
+
+    Returns
+    -------
+    MethodEntry or None
+        The validated config, ``None`` when it is invalid.
+    """
+    try:
+        return load_method_config(path)
+    except ConfigError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return None
 
 
 @dataclass(frozen=True)

@@ -15,12 +15,12 @@ wrote beside the evaluated model (checked against its SHA-256), or one given wit
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import yaml
 
-from contirob_gym.leaderboard.raw import PROTOCOL, RawResultsError, read_raw, write_raw
+from contirob_gym.leaderboard._common import write_export
+from contirob_gym.leaderboard.raw import PROTOCOL, read_raw, write_raw
 from contirob_gym.leaderboard.reference import first_reaching, reference
 
 RESULTS_DB = "results.sqlite"
@@ -223,24 +223,6 @@ def export_run(
             return write_export_v2(run_dir, rows, invocations, root, _stem(name, config, run_dir))
     rows, invocations, config = run_rows(run_dir, training_costs)
     name = _stem(name, config, run_dir)
-    provenance = [
-        {k: inv[k] for k in ("started", "command", "config_hash")}
-        | {"versions": json.loads(inv["versions"])}
-        for inv in invocations
-    ]
-    header = [
-        f"contirob-gym raw benchmark results ({PROTOCOL}): one row per trial",
-        f"exported from run folder {run_dir.name!r} by `contirob leaderboard --export`; "
-        "do not edit",
-        f"run: {name}",
-    ]
-    path = Path(root) / "raw" / f"{name}.csv"
-    tmp = path.with_suffix(".csv.tmp")
-    write_raw(tmp, rows, header, provenance)
-    try:
-        read_raw(tmp)
-    except RawResultsError as exc:
-        tmp.unlink()
-        raise RawResultsError(f"{run_dir}: the export is not a valid raw file: {exc}") from None
-    os.replace(tmp, path)
-    return path
+    return write_export(
+        run_dir, rows, invocations, root, name, protocol=PROTOCOL, write=write_raw, read=read_raw
+    )

@@ -16,11 +16,10 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from pathlib import Path
 
+from contirob_gym.leaderboard._common import LEADERBOARD_SPLITS, write_export
 from contirob_gym.leaderboard.export import ExportError
-from contirob_gym.leaderboard.raw import LEADERBOARD_SPLITS, RawResultsError
 from contirob_gym.leaderboard.raw_v2 import (
     RESULT_FIELDS,
     RMS_COLUMNS,
@@ -162,24 +161,5 @@ def write_export_v2(
     run_dir: Path, rows: list[dict], invocations: list[dict], root: str | Path, name: str
 ) -> Path:
     """Write ``<root>/raw/<name>.csv`` (validated by reading it back before it replaces one)."""
-    provenance = [
-        {k: inv[k] for k in ("started", "command", "config_hash")}
-        | {"versions": json.loads(inv["versions"])}
-        for inv in invocations
-    ]
-    header = [
-        f"contirob-gym raw benchmark results ({PROTOCOL}): one row per trial",
-        f"exported from run folder {run_dir.name!r} by `contirob leaderboard --export`; "
-        "do not edit",
-        f"run: {name}",
-    ]
-    path = Path(root) / "raw" / f"{name}.csv"
-    tmp = path.with_suffix(".csv.tmp")
-    write_raw_v2(tmp, rows, header, provenance)
-    try:
-        read_raw_v2(tmp)
-    except RawResultsError as exc:
-        tmp.unlink()
-        raise RawResultsError(f"{run_dir}: the export is not a valid raw file: {exc}") from None
-    os.replace(tmp, path)
-    return path
+    return write_export(run_dir, rows, invocations, root, name, protocol=PROTOCOL,
+                        write=write_raw_v2, read=read_raw_v2)  # fmt: skip

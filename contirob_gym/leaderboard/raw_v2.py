@@ -21,17 +21,13 @@ where the trial reports no rung (or a missing one), a dataset checksum, ``L``, `
 
 from __future__ import annotations
 
-import csv
 import math
 from pathlib import Path
 
-from contirob_gym.leaderboard.raw import (
-    LEADERBOARD_SPLITS,
-    RawFile,
-    RawResultsError,
-    read_preamble,
-    write_raw,
-)
+from contirob_gym.leaderboard import _common
+from contirob_gym.leaderboard._common import RawFile, RawResultsError
+from contirob_gym.leaderboard._common import trial_key as trial_key
+from contirob_gym.leaderboard.raw import write_raw
 from contirob_gym.leaderboard.reference import task_reference
 from contirob_gym.scoring import BUDGETS, PROTOCOL, RMS_TARGETS, SOLVED, reports_rung
 
@@ -81,33 +77,10 @@ SAME_TRIAL = tuple(c for c in COLUMNS if c not in ("wall_time", "error"))
 
 
 def _parse(col: str, text: str, where: str):
-    if text == "":
-        return None
-    if col in INT_FIELDS:
-        try:
-            value = int(text)
-        except ValueError:
-            raise RawResultsError(f"{where}: {col} must be an integer, got {text!r}") from None
-        if value < 0:
-            raise RawResultsError(f"{where}: {col} must be >= 0, got {text!r}")
-        return value
-    if col in FLOAT_FIELDS:
-        try:
-            value = float(text)
-        except ValueError:
-            raise RawResultsError(f"{where}: {col} must be a number, got {text!r}") from None
-        if not math.isfinite(value) or value < 0:
-            raise RawResultsError(f"{where}: {col} must be finite and >= 0, got {text!r}")
-        return value
-    if col in BOOL_FIELDS:
-        if text not in ("true", "false"):
-            raise RawResultsError(f"{where}: {col} must be 'true' or 'false', got {text!r}")
-        return text == "true"
-    return text
-
-
-def _same_sum(total: float, a: float, b: float) -> bool:
-    return abs(total - (a + b)) <= 1e-12 * max(1.0, a + b)
+    value = _common.parse_value(col, text, where, INT_FIELDS, FLOAT_FIELDS, BOOL_FIELDS)
+    if col in INT_FIELDS and value is not None and value < 0:
+        raise RawResultsError(f"{where}: {col} must be >= 0, got {text!r}")
+    return value
 
 
 def _check_rungs(row: dict, where: str) -> None:
@@ -130,7 +103,7 @@ def _check_rungs(row: dict, where: str) -> None:
             raise RawResultsError(f"{where}: {', '.join(cols)} must be all given or all empty")
         if values[0] is None:
             continue  # nothing evaluated by b
-        if not _same_sum(values[0], values[1], values[2]):
+        if not _common.same_sum(values[0], values[1], values[2]):
             raise RawResultsError(f"{where}: {cols[0]} {values[0]!r} is not {cols[1]} + {cols[2]}")
         if b == row["budget"] and values[0] != row["fitness"]:
             raise RawResultsError(
@@ -158,18 +131,7 @@ def _check_run_lengths(row: dict, where: str) -> None:
 def _check_row(row: dict, where: str) -> None:
     from contirob_gym.benchmark.protocol import INFORMATION_CLASSES
 
-    for col in REQUIRED:
-        if row[col] is None:
-            raise RawResultsError(f"{where}: {col} is empty")
-    if row["protocol"] != PROTOCOL:
-        raise RawResultsError(
-            f"{where}: protocol {row['protocol']!r}, expected {PROTOCOL!r}: the file comes from "
-            "another benchmark protocol and cannot be ranked with it; re-export the run"
-        )
-    if row["split"] not in LEADERBOARD_SPLITS:
-        raise RawResultsError(
-            f"{where}: split {row['split']!r}; leaderboards use only {list(LEADERBOARD_SPLITS)}"
-        )
+    _common.check_identity(row, where, REQUIRED, PROTOCOL)
     if row["information"] not in INFORMATION_CLASSES:
         raise RawResultsError(
             f"{where}: information must be one of {list(INFORMATION_CLASSES)}, "
@@ -180,28 +142,13 @@ def _check_row(row: dict, where: str) -> None:
             raise RawResultsError(f"{where}: a budgeted trial needs a budget >= 1")
     elif row["budget"] is not None or row["own_budget"]:
         raise RawResultsError(f"{where}: an unbudgeted trial has no budget and no own budget")
+    _common.check_status(row, where, OK_REQUIRED, RESULT_FIELDS)
     if row["status"] == "ok":
-        for col in OK_REQUIRED:
-            if row[col] is None:
-                raise RawResultsError(f"{where}: {col} is empty in an 'ok' row")
-        if not _same_sum(row["fitness"], row["mse1"], row["mse2"]):
-            total = row["mse1"] + row["mse2"]
-            raise RawResultsError(
-                f"{where}: fitness {row['fitness']!r} is not mse1 + mse2 = {total!r}"
-            )
         if row["budget"] is not None and row["evaluations"] > row["budget"]:
             raise RawResultsError(
                 f"{where}: evaluations {row['evaluations']} exceed the budget {row['budget']}"
             )
         _check_run_lengths(row, where)
-    elif row["status"] == "failed":
-        for col in RESULT_FIELDS:
-            if row[col] is not None:
-                raise RawResultsError(f"{where}: {col} must be empty in a 'failed' row")
-        if not row["error"]:
-            raise RawResultsError(f"{where}: a 'failed' row needs its error message")
-    else:
-        raise RawResultsError(f"{where}: status must be 'ok' or 'failed', got {row['status']!r}")
     _check_rungs(row, where)
     if not row["amortised"] and (
         row["train_evaluations"] is not None or row["train_seconds"] is not None
@@ -209,44 +156,16 @@ def _check_row(row: dict, where: str) -> None:
         raise RawResultsError(f"{where}: training cost given for a method that is not amortised")
 
 
-def _check_reference(row: dict, where: str, refs: dict | None = None) -> None:
+def _check(row: dict, where: str, first: dict, refs: dict) -> None:
     from contirob_gym.kinematics import JACOBIAN_COST
 
-    key = (row["task"], row["split"])
-    ref = None if refs is None else refs.get(key)
-    if ref is None:
-        try:
-            ref = task_reference(*key)
-        except ValueError as exc:
-            raise RawResultsError(f"{where}: {exc}") from None
-        if refs is not None:  # one look-up per file: the dataset cannot change during a read
-            refs[key] = ref
-    for col, want in (("dataset", ref.dataset), ("dataset_checksum", ref.checksum),
-                      ("K", ref.K), ("length", ref.length),
-                      ("jacobian_cost", JACOBIAN_COST)):  # fmt: skip
-        if row[col] != want:
-            raise RawResultsError(
-                f"{where}: {col} {row[col]!r} but task {ref.task!r} ({ref.split}) of {PROTOCOL} "
-                f"has {want!r}: the results come from another dataset or protocol and are not "
-                "comparable"
-            )
-    if row["target_id"] not in ref.index:
-        raise RawResultsError(f"{where}: target_id {row['target_id']!r} is not in {ref.split}")
-    if ref.index[row["target_id"]] != row["target_index"]:
-        raise RawResultsError(
-            f"{where}: target_index {row['target_index']} but target {row['target_id']!r} is at "
-            f"{ref.index[row['target_id']]}"
-        )
-    if row["status"] == "ok" and row["optimum"] != ref.optimum_of(row["target_id"]):
-        raise RawResultsError(
-            f"{where}: optimum {row['optimum']!r} differs from the dataset's reference optimum "
-            f"{ref.optimum_of(row['target_id'])!r} of target {row['target_id']!r}"
-        )
-
-
-def trial_key(row: dict) -> tuple:
-    """Identity of a trial across raw files."""
-    return (row["label"], row["config_hash"], row["target_id"], row["repeat"])
+    _check_row(row, where)
+    ref = _common.cached_reference(row, where, refs, task_reference)
+    wants = (("dataset", ref.dataset), ("dataset_checksum", ref.checksum), ("K", ref.K),
+             ("length", ref.length), ("jacobian_cost", JACOBIAN_COST))  # fmt: skip
+    owner = f"task {ref.task!r} ({ref.split}) of {PROTOCOL}"
+    _common.check_reference(row, where, ref, wants, owner)
+    _common.check_same_run(row, first, FILE_FIELDS, where, "one run of one task")
 
 
 def write_raw_v2(path: Path, rows: list[dict], header: list[str], invocations: list[dict]) -> Path:
@@ -255,48 +174,11 @@ def write_raw_v2(path: Path, rows: list[dict], header: list[str], invocations: l
 
 
 def read_raw_v2(path: str | Path) -> RawFile:
-    """Read and validate one protocol-2 raw file.
+    """Read and validate one protocol-2 raw file (the rules of the module docstring).
 
     Raises
     ------
     RawResultsError
-        The first malformed line, as ``file:line: what is wrong``.
+        The first line that breaks a rule, as ``file:line: what is wrong``.
     """
-    path = Path(path)
-    lines, n, invocations = read_preamble(path)
-    out = RawFile(path, [], invocations)
-    reader = csv.reader(lines[n:])
-    header = next(reader)
-    if tuple(header) != COLUMNS:
-        raise RawResultsError(
-            f"{path}:{n + 1}: header {header} is not the {PROTOCOL} header {list(COLUMNS)}: "
-            "the file comes from another protocol"
-        )
-    first: dict | None = None
-    seen: set[tuple] = set()
-    refs: dict = {}
-    for values in reader:
-        offset = n + reader.line_num
-        where = f"{path}:{offset}"
-        if len(values) != len(COLUMNS):
-            raise RawResultsError(f"{where}: {len(values)} fields, expected {len(COLUMNS)}")
-        row = {c: _parse(c, v, where) for c, v in zip(COLUMNS, values, strict=True)}
-        _check_row(row, where)
-        _check_reference(row, where, refs)
-        if first is None:
-            first = row
-        for col in FILE_FIELDS:
-            if row[col] != first[col]:
-                raise RawResultsError(
-                    f"{where}: {col} {row[col]!r} differs from {first[col]!r} of the file's first "
-                    "row: one raw file holds one run of one task"
-                )
-        key = trial_key(row)
-        if key in seen:
-            raise RawResultsError(f"{where}: duplicate trial {key}")
-        seen.add(key)
-        out.rows.append(row)
-        out.lines.append(offset)
-    if not out.rows:
-        raise RawResultsError(f"{path}:{n + 2}: no trial rows")
-    return out
+    return _common.read_rows(path, COLUMNS, PROTOCOL, _parse, _check)

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from contirob_gym.leaderboard.raw import RawFile, RawResultsError
+from contirob_gym.leaderboard._common import RawFile, distinct_trials
 from contirob_gym.leaderboard.reference import reference
 from contirob_gym.scoring import V1_BOOTSTRAP_SEED, V1_CONFIDENCE, V1_N_RESAMPLES, bootstrap_ci, iqm
 
@@ -133,30 +133,15 @@ def aggregate(files: list[RawFile]) -> dict[tuple, list[Entry]]:
     RawResultsError
         The same trial in two files with different results (identical ones count once).
     """
-    where: dict[tuple, tuple[str, dict]] = {}
     groups: dict[tuple, dict[tuple, list]] = defaultdict(lambda: defaultdict(list))
-    for raw in files:
-        floor = random_fitness(raw)
-        for row, line in zip(raw.rows, raw.lines, strict=True):
-            here = f"{raw.path}:{line}"
-            tkey = (row["label"], row["config_hash"], row["target_id"], row["repeat"])
-            if tkey in where:
-                there, other = where[tkey]
-                diff = [c for c in SAME_TRIAL if row[c] != other[c]]
-                if diff:
-                    raise RawResultsError(
-                        f"{here}: trial {tkey} is also in {there} with other {diff}: the same "
-                        "trial (method, settings, seed, target, budget, dataset) must give the "
-                        "same result; re-export both runs from one build"
-                    )
-                continue  # the same trial exported by two runs: counted once
-            where[tkey] = (here, row)
-            ekey = (row["label"], row["config_hash"])
-            score = None
-            f_rand = floor.get((row["budget"], row["target_id"]))
-            if row["status"] == "ok" and f_rand is not None and f_rand > row["optimum"]:
-                score = (f_rand - row["fitness"]) / (f_rand - row["optimum"])
-            groups[track_key(row)][ekey].append((row, score))
+    floors = [random_fitness(raw) for raw in files]
+    for i, row in distinct_trials(files, SAME_TRIAL):
+        ekey = (row["label"], row["config_hash"])
+        score = None
+        f_rand = floors[i].get((row["budget"], row["target_id"]))
+        if row["status"] == "ok" and f_rand is not None and f_rand > row["optimum"]:
+            score = (f_rand - row["fitness"]) / (f_rand - row["optimum"])
+        groups[track_key(row)][ekey].append((row, score))
     out = {}
     order = sorted(groups, key=lambda k: (k[:4], k[4] is None, k[4] or 0))
     for track in order:

@@ -31,5 +31,6 @@ methods:
   - {config: ../../methods/tuned/paper/lbfgs.yaml, label: lbfgs-tuned}
   - {config: ../../methods/nearest-neighbour.yaml, label: nearest-neighbour}
   - {config: ../../methods/regressor.yaml, label: regressor}
+  - {config: ../../methods/ppo-paper.yaml, label: ppo}
   - {config: ../../methods/tuned/paper/ppo-paper.yaml, label: ppo-tuned}
   - {config: ../../methods/least-squares.yaml, label: least-squares-reference}

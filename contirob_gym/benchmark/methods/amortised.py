@@ -781,8 +781,7 @@ def record_table_cost(entry, config_path: Path, log=print) -> Path:
 def main(argv: list[str] | None = None, prog: str = "contirob train regressor") -> int:
     """``contirob train regressor CONFIG``: train a regressor config's models (one per seed), or
     record a nearest-neighbour config's table build time; files are written beside the config."""
-    from contirob_gym._config_io import ConfigError
-    from contirob_gym.benchmark.config import load_method_config
+    from contirob_gym.benchmark.config import load_method_config_or_report
 
     parser = argparse.ArgumentParser(
         prog=prog,
@@ -795,10 +794,8 @@ def main(argv: list[str] | None = None, prog: str = "contirob train regressor") 
     parser.add_argument("--epochs", type=int, default=None,
                         help="override train.epochs (for smoke tests)")  # fmt: skip
     args = parser.parse_args(argv)
-    try:
-        entry = load_method_config(args.config)
-    except ConfigError as exc:
-        print(f"{prog}: {exc}", file=sys.stderr)
+    entry = load_method_config_or_report(args.config, prog)
+    if entry is None:
         return 2
     try:
         if entry.method == "regressor":

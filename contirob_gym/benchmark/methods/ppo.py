@@ -408,8 +408,7 @@ def tune_main(argv: list[str], prog: str = "contirob tune-ppo") -> int:
     import optuna
     import yaml
 
-    from contirob_gym._config_io import ConfigError
-    from contirob_gym.benchmark.config import load_method_config
+    from contirob_gym.benchmark.config import load_method_config_or_report
 
     parser = argparse.ArgumentParser(
         prog=prog,
@@ -430,10 +429,8 @@ def tune_main(argv: list[str], prog: str = "contirob tune-ppo") -> int:
     parser.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
     parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
     args = parser.parse_args(argv)
-    try:
-        entry = load_method_config(args.config)
-    except ConfigError as exc:
-        print(f"{prog}: {exc}", file=sys.stderr)
+    entry = load_method_config_or_report(args.config, prog)
+    if entry is None:
         return 2
     if entry.method != "ppo":
         print(f"{prog}: {args.config}: method must be 'ppo'", file=sys.stderr)
