@@ -23,4 +23,5 @@ methods:
   - lbfgs
   - nearest-neighbour
   - regressor
+  - ppo-paper
   - least-squares
