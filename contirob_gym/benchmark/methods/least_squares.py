@@ -19,6 +19,22 @@ from contirob_gym.benchmark.methods._recast import RecastOptimizer
 from contirob_gym.benchmark.protocol import Param, register
 
 
+def _trf(objective, x0: np.ndarray, bounds, tol: float, **kwargs) -> None:
+    """One start of scipy's trust-region reflective least squares on the residual vector, with
+    ``ftol = xtol = gtol = tol``; every residual (and finite-difference probe) goes through the
+    counted ``objective``."""
+    least_squares(
+        lambda x: objective(x[None, :]).residuals[0],
+        x0,
+        bounds=bounds,
+        method="trf",
+        ftol=tol,
+        xtol=tol,
+        gtol=tol,
+        **kwargs,
+    )
+
+
 @dataclass(frozen=True)
 class LeastSquaresSettings:
     """Settings of multi-start least squares.
@@ -56,16 +72,7 @@ class MultiStartLeastSquares(RecastOptimizer):
         lo, hi = self.space.lower, self.space.upper
         starts = np.vstack([(lo + hi)[None, :] / 2, self.space.uniform(rng, s.n_starts - 1)])
         for x0 in starts:
-            least_squares(
-                lambda x: objective(x[None, :]).residuals[0],
-                x0,
-                bounds=(lo, hi),
-                method="trf",
-                ftol=s.tol,
-                xtol=s.tol,
-                gtol=s.tol,
-                max_nfev=s.max_nfev,
-            )
+            _trf(objective, x0, (lo, hi), s.tol, max_nfev=s.max_nfev)
 
 
 @dataclass(frozen=True)
@@ -123,16 +130,6 @@ class BudgetedLeastSquares(RecastOptimizer):
         starts = _Starts(self.space)
         lo, hi = self.space.lower, self.space.upper
         while True:
-            least_squares(
-                lambda x: objective(x[None, :]).residuals[0],
-                starts.next(),
-                jac="2-point",
-                bounds=(lo, hi),
-                method="trf",
-                ftol=s.tol,
-                xtol=s.tol,
-                gtol=s.tol,
-                diff_step=s.diff_step,
-            )
+            _trf(objective, starts.next(), (lo, hi), s.tol, jac="2-point", diff_step=s.diff_step)
             if not s.restarts:
                 return
