@@ -405,28 +405,39 @@ def _cross(ax, ay, az, bx, by, bz):
 
 
 @numba.njit(cache=True, fastmath=_FLAGS, inline="always")
-def _omega_tangent(h, w1x, w1y, w2x, w2y, w3x, w3y, d1x, d1y, d2x, d2y, d3x, d3y):
-    """Directional derivative of :func:`_omega`'s exponent in the direction ``dw = (d1, d2, d3)``
-    of the Magnus inputs ``(w1, w2, w3)`` (product rule through the same formulas). Called with
-    literal unit directions, so the compiler folds the zero terms away."""
+def _bracket_operands(h, w1x, w1y, w2x, w2y, w3x, w3y):
+    """The operands ``left = -20 a1 - a3 + C1`` and ``right = a2 + C2`` of :func:`_omega`'s bracket
+    (unfused, as :func:`_omega_tangent` differentiates them) and ``z12``; computed once per lane
+    and segment and shared by the six tangent columns."""
     z12 = w1x * w2y - w1y * w2x
     z13 = w1x * w3y - w1y * w3x
     d12 = w1x * w2x + w1y * w2y
-    dz12 = d1x * w2y + w1x * d2y - d1y * w2x - w1y * d2x
-    dz13 = d1x * w3y + w1x * d3y - d1y * w3x - w1y * d3x
-    dd12 = d1x * w2x + w1x * d2x + d1y * w2y + w1y * d2y
     lwx = -20.0 * w1x - w3x
     lwy = -20.0 * w1y - w3y
-    lwz = z12
     lvx = h * w2y
     lvy = -h * w2x
-    lvz = 20.0 * h
     rwx = w2x - w1y * z12 * _R60
     rwy = w2y + w1x * z12 * _R60
     rwz = -z13 * _R30
     rvx = -h * w3y * _R30
     rvy = h * w3x * _R30
     rvz = h * d12 * _R60
+    return z12, lwx, lwy, lvx, lvy, rwx, rwy, rwz, rvx, rvy, rvz
+
+
+@numba.njit(cache=True, fastmath=_FLAGS, inline="always")
+def _omega_tangent(h, w, lr, d1x, d1y, d2x, d2y, d3x, d3y):
+    """Directional derivative of :func:`_omega`'s exponent in the direction ``dw = (d1, d2, d3)``
+    of the Magnus inputs ``w = (w1x, .., w3y)`` (product rule through the same formulas), with
+    the bracket operands ``lr`` of :func:`_bracket_operands`. Called with literal unit directions,
+    so the compiler folds the zero terms away."""
+    w1x, w1y, w2x, w2y, w3x, w3y = w
+    z12, lwx, lwy, lvx, lvy, rwx, rwy, rwz, rvx, rvy, rvz = lr
+    lwz = z12
+    lvz = 20.0 * h
+    dz12 = d1x * w2y + w1x * d2y - d1y * w2x - w1y * d2x
+    dz13 = d1x * w3y + w1x * d3y - d1y * w3x - w1y * d3x
+    dd12 = d1x * w2x + w1x * d2x + d1y * w2y + w1y * d2y
     dlwx = -20.0 * d1x - d3x
     dlwy = -20.0 * d1y - d3y
     dlwz = dz12
@@ -460,8 +471,14 @@ def _jac_lanes(
     lo, width, cx, cy, length, n_segments, stride, basis, wbasis, out_p, out_r, out_dp, out_dt
 ):
     """:func:`_run_lanes` plus the forward sensitivities of the stored nodes (see the section
-    comment above); the pose arithmetic is :func:`_run_lanes`' own, so ``out_p``, ``out_r`` are
-    bit-identical to it."""
+    comment above); the pose arithmetic is :func:`_run_lanes`' own, so the poses are bit-identical
+    to it.
+
+    Reads coefficient columns ``lo .. lo + width - 1``; writes block-local, lane-innermost outputs:
+    ``out_p (n_out, 3, width)``, ``out_r (n_out, 9, width)``, ``out_dp (n_out, 3 * 2K, width)``
+    (``d p_d / d c_q`` at row ``2K d + q``) and ``out_dt``, the tangent derivatives likewise, of
+    every stored node when it has ``n_out`` rows, of the last node only (in row 0) when it has
+    one. Node 0 (the base) is not written."""
     n_modes = cx.shape[0]
     n_par = 2 * n_modes
     h = length / n_segments
@@ -480,6 +497,8 @@ def _jac_lanes(
     aq = np.empty((18, width))  # the blocks of P = Ad_g J_l(Omega), row-major
     mw = np.empty((36, width))  # M = Ad_g J_l dOmega/dw: rows (zeta_w, zeta_v), cols (w1, w2, w3)
     zeta = np.zeros((6 * n_par, width))  # zeta[6 * q + r]: component r for parameter q
+    n_out = out_p.shape[0]
+    all_tangents = out_dt.shape[0] == n_out
     for j in range(width):
         st[0, j] = 1.0
         st[4, j] = 1.0
@@ -523,19 +542,18 @@ def _jac_lanes(
                     tw[11, j] = (2.0 * th - 3.0 * sn + th * cs) / (2.0 * th2 * th2 * th)
         for j in range(width):
             _jl_blocks(tw, st, aq, j)
-        # M = Ad_g J_l dOmega/dw, one loop per Magnus input (literal unit directions fold away)
+        # M = Ad_g J_l dOmega/dw, the six columns of a lane together: the Magnus inputs and the
+        # bracket operands are computed once, the literal unit directions fold away
         for j in range(width):
-            _column(h, c_a2, c_a3, ub, aq, mw, j, 0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        for j in range(width):
-            _column(h, c_a2, c_a3, ub, aq, mw, j, 1, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0)
-        for j in range(width):
-            _column(h, c_a2, c_a3, ub, aq, mw, j, 2, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
-        for j in range(width):
-            _column(h, c_a2, c_a3, ub, aq, mw, j, 3, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0)
-        for j in range(width):
-            _column(h, c_a2, c_a3, ub, aq, mw, j, 4, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
-        for j in range(width):
-            _column(h, c_a2, c_a3, ub, aq, mw, j, 5, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+            u0, u1, u2, u3, u4, u5 = ub[0, j], ub[1, j], ub[2, j], ub[3, j], ub[4, j], ub[5, j]
+            w = _moments(h, c_a2, c_a3, u0, u1, u2, u3, u4, u5)
+            lr = _bracket_operands(h, w[0], w[1], w[2], w[3], w[4], w[5])
+            _column(aq, mw, j, 0, _omega_tangent(h, w, lr, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+            _column(aq, mw, j, 1, _omega_tangent(h, w, lr, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0))
+            _column(aq, mw, j, 2, _omega_tangent(h, w, lr, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0))
+            _column(aq, mw, j, 3, _omega_tangent(h, w, lr, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0))
+            _column(aq, mw, j, 4, _omega_tangent(h, w, lr, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0))
+            _column(aq, mw, j, 5, _omega_tangent(h, w, lr, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0))
         # zeta += M dw for every parameter: dw of (axis a, mode i) is wbasis[k, :, i] on axis a
         for a in range(2):
             for i in range(n_modes):
@@ -559,23 +577,30 @@ def _jac_lanes(
         if store:
             for m in range(9):
                 for j in range(width):
-                    out_r[j_out, m, lo + j] = st[m, j]
+                    out_r[j_out, m, j] = st[m, j]
             for m in range(3):
                 for j in range(width):
-                    out_p[j_out, m, lo + j] = st[9 + m, j]
+                    out_p[j_out, m, j] = st[9 + m, j]
             for q in range(n_par):
                 for j in range(width):
                     zx = zeta[6 * q, j]
                     zy = zeta[6 * q + 1, j]
                     zz = zeta[6 * q + 2, j]
                     dx, dy, dz = _cross(zx, zy, zz, st[9, j], st[10, j], st[11, j])
-                    out_dp[lo + j, j_out, q] = dx + zeta[6 * q + 3, j]
-                    out_dp[lo + j, j_out, n_par + q] = dy + zeta[6 * q + 4, j]
-                    out_dp[lo + j, j_out, 2 * n_par + q] = dz + zeta[6 * q + 5, j]
-                    tx, ty, tz = _cross(zx, zy, zz, st[2, j], st[5, j], st[8, j])
-                    out_dt[lo + j, j_out, q] = tx
-                    out_dt[lo + j, j_out, n_par + q] = ty
-                    out_dt[lo + j, j_out, 2 * n_par + q] = tz
+                    out_dp[j_out, q, j] = dx + zeta[6 * q + 3, j]
+                    out_dp[j_out, n_par + q, j] = dy + zeta[6 * q + 4, j]
+                    out_dp[j_out, 2 * n_par + q, j] = dz + zeta[6 * q + 5, j]
+            t_row = j_out if all_tangents else 0
+            if all_tangents or j_out == n_out - 1:
+                for q in range(n_par):
+                    for j in range(width):
+                        zx = zeta[6 * q, j]
+                        zy = zeta[6 * q + 1, j]
+                        zz = zeta[6 * q + 2, j]
+                        tx, ty, tz = _cross(zx, zy, zz, st[2, j], st[5, j], st[8, j])
+                        out_dt[t_row, q, j] = tx
+                        out_dt[t_row, n_par + q, j] = ty
+                        out_dt[t_row, 2 * n_par + q, j] = tz
 
 
 @numba.njit(cache=True, fastmath=_FLAGS, inline="always")
@@ -645,15 +670,11 @@ def _jl_blocks(tw, st, aq, j):
 
 
 @numba.njit(cache=True, fastmath=_FLAGS, inline="always")
-def _column(h, c_a2, c_a3, ub, aq, mw, j, col, d1x, d1y, d2x, d2y, d3x, d3y):
+def _column(aq, mw, j, col, tangent):
     """Column ``col`` of ``M = Ad_{g_{k-1}} J_l(Omega_k) dOmega_k/dw`` for lane ``j``: the spatial
-    twist that a unit change of the Magnus input ``(d1, d2, d3)`` adds (``mw[6 r + col]``, rows
-    ``zeta_w`` then ``zeta_v``)."""
-    u0, u1, u2, u3, u4, u5 = ub[0, j], ub[1, j], ub[2, j], ub[3, j], ub[4, j], ub[5, j]
-    w1x, w1y, w2x, w2y, w3x, w3y = _moments(h, c_a2, c_a3, u0, u1, u2, u3, u4, u5)
-    ox, oy, oz, nx, ny, nz = _omega_tangent(
-        h, w1x, w1y, w2x, w2y, w3x, w3y, d1x, d1y, d2x, d2y, d3x, d3y
-    )
+    twist that a unit change of one Magnus input adds (``mw[6 r + col]``, rows ``zeta_w`` then
+    ``zeta_v``), from that input's exponent tangent ``(o, n)`` (:func:`_omega_tangent`)."""
+    ox, oy, oz, nx, ny, nz = tangent
     # P dOmega = (R A o, (hat(p) R A + R Q) o + R A n)
     mw[col, j] = aq[0, j] * ox + aq[1, j] * oy + aq[2, j] * oz
     mw[6 + col, j] = aq[3, j] * ox + aq[4, j] * oy + aq[5, j] * oz
@@ -686,6 +707,9 @@ def _integrate_jacobian(
         ``d (R e3)_d / d c_q`` at the stored nodes, likewise (written).
     """
     n_batch = cx.shape[1]
+    n_modes = cx.shape[0]
+    n_out = out_p.shape[0]
+    n_row = out_dp.shape[2]
     out_p[0] = 0.0
     out_r[0] = 0.0
     out_r[0, 0] = 1.0
@@ -693,48 +717,131 @@ def _integrate_jacobian(
     out_r[0, 8] = 1.0
     out_dp[:, 0] = 0.0
     out_dt[:, 0] = 0.0
+    pb = np.empty((n_out, 3, _LANES))
+    rb = np.empty((n_out, 9, _LANES))
+    dpb = np.empty((n_out, n_row, _LANES))
+    dtb = np.empty((n_out, n_row, _LANES))
+    cxp = np.empty((n_modes, _LANES))
+    cyp = np.empty((n_modes, _LANES))
     lo = 0
-    while lo + _LANES <= n_batch:
-        _jac_block(
-            lo, cx, cy, length, n_segments, stride, basis, wbasis, out_p, out_r, out_dp, out_dt
-        )
-        lo += _LANES
-    rem = n_batch - lo
-    if rem > 0:
-        # the tail runs as one padded block (copies of its last shape): the same lane code for
-        # every shape, so results do not depend on the batch, and one compiled block function
-        n_modes = cx.shape[0]
-        cxp = np.empty((n_modes, _LANES))
-        cyp = np.empty((n_modes, _LANES))
-        for i in range(n_modes):
-            for j in range(_LANES):
-                src = lo + min(j, rem - 1)
-                cxp[i, j] = cx[i, src]
-                cyp[i, j] = cy[i, src]
-        n_out = out_p.shape[0]
-        pp = np.empty((n_out, 3, _LANES))
-        rp = np.empty((n_out, 9, _LANES))
-        dpp = np.empty((_LANES, n_out, out_dp.shape[2]))
-        dtp = np.empty((_LANES, n_out, out_dt.shape[2]))
-        _jac_block(0, cxp, cyp, length, n_segments, stride, basis, wbasis, pp, rp, dpp, dtp)
+    while lo < n_batch:
+        rem = min(_LANES, n_batch - lo)
+        if rem == _LANES:
+            _jac_block(lo, cx, cy, length, n_segments, stride, basis, wbasis, pb, rb, dpb, dtb)
+        else:
+            # the tail runs as one padded block (copies of its last shape): the same lane code
+            # for every shape, so results do not depend on the batch
+            for i in range(n_modes):
+                for j in range(_LANES):
+                    src = lo + min(j, rem - 1)
+                    cxp[i, j] = cx[i, src]
+                    cyp[i, j] = cy[i, src]
+            _jac_block(0, cxp, cyp, length, n_segments, stride, basis, wbasis, pb, rb, dpb, dtb)
         for k in range(1, n_out):
+            for m in range(3):
+                for j in range(rem):
+                    out_p[k, m, lo + j] = pb[k, m, j]
+            for m in range(9):
+                for j in range(rem):
+                    out_r[k, m, lo + j] = rb[k, m, j]
             for j in range(rem):
-                for m in range(3):
-                    out_p[k, m, lo + j] = pp[k, m, j]
-                for m in range(9):
-                    out_r[k, m, lo + j] = rp[k, m, j]
-                for m in range(out_dp.shape[2]):
-                    out_dp[lo + j, k, m] = dpp[j, k, m]
-                    out_dt[lo + j, k, m] = dtp[j, k, m]
+                for m in range(n_row):
+                    out_dp[lo + j, k, m] = dpb[k, m, j]
+                    out_dt[lo + j, k, m] = dtb[k, m, j]
+        lo += _LANES
 
 
 @numba.njit(cache=True, fastmath=_FLAGS)
 def _jac_block(lo, cx, cy, length, n_segments, stride, basis, wbasis, out_p, out_r, out_dp, out_dt):
-    """:func:`_jac_lanes` on the :data:`_LANES` shapes from column ``lo`` (not inlined: compiled
-    once for every caller)."""
+    """:func:`_jac_lanes` on the :data:`_LANES` shapes from column ``lo`` into block-local outputs
+    (not inlined: compiled once for every caller)."""
     _jac_lanes(
         lo, _LANES, cx, cy, length, n_segments, stride, basis, wbasis, out_p, out_r, out_dp, out_dt
     )
+
+
+@numba.njit(cache=True, fastmath=_FLAGS)
+def _residual_jacobian(
+    cx, cy, q, t, length, scale, n_segments, stride, basis, wbasis,
+    out_res, out_jac, out_pts, out_tcp, out_s1, out_s2,
+):  # fmt: skip
+    """The 27 residuals of docs/design.md §5 and their Jacobian in one pass (``evaluate``).
+
+    The same lane code as :func:`_integrate_jacobian`; each block's nodes go straight from its
+    local buffers into the residual layout, and only the tip's tangent derivatives are formed.
+    Every output equals what :func:`~contirob_gym.kinematics.evaluate` computes from
+    :func:`integrate_jacobian` with numpy, bit for bit: ``r = (p_i - q_i) scale`` and
+    ``t(L) - t_ideal``, ``dr/dc = (dp_i/dc) scale`` and ``dt/dc``, and the sums of squares
+    accumulated left to right (:func:`row_sums`).
+
+    Parameters
+    ----------
+    cx, cy : ndarray, shape (K, B)
+        Coefficients, as :func:`_integrate`.
+    q : ndarray, shape (B, 8, 3)
+        Ideal division points.
+    t : ndarray, shape (B, 3)
+        Ideal TCP vectors.
+    length, scale : float
+        ``L`` and the point weight ``1 / (L sqrt 8)``.
+    n_segments, stride, basis, wbasis
+        As :func:`_integrate_jacobian` (``n_segments // stride = 8``).
+    out_res : ndarray, shape (B, 27)
+    out_jac : ndarray, shape (B, 27, 2K)
+    out_pts : ndarray, shape (B, 8, 3)
+    out_tcp : ndarray, shape (B, 3)
+    out_s1, out_s2 : ndarray, shape (B,)
+        ``sum_i |p_i - q_i|^2`` and ``|t(L) - t_ideal|^2`` (all written).
+    """
+    n_batch = cx.shape[1]
+    n_modes = cx.shape[0]
+    n_par = 2 * n_modes
+    n_out = n_segments // stride + 1
+    n_div = n_out - 1
+    pb = np.empty((n_out, 3, _LANES))
+    rb = np.empty((n_out, 9, _LANES))
+    dpb = np.empty((n_out, 3 * n_par, _LANES))
+    dtb = np.empty((1, 3 * n_par, _LANES))
+    cxp = np.empty((n_modes, _LANES))
+    cyp = np.empty((n_modes, _LANES))
+    lo = 0
+    while lo < n_batch:
+        rem = min(_LANES, n_batch - lo)
+        if rem == _LANES:
+            _jac_block(lo, cx, cy, length, n_segments, stride, basis, wbasis, pb, rb, dpb, dtb)
+        else:  # the padded tail block, as in _integrate_jacobian
+            for i in range(n_modes):
+                for j in range(_LANES):
+                    src = lo + min(j, rem - 1)
+                    cxp[i, j] = cx[i, src]
+                    cyp[i, j] = cy[i, src]
+            _jac_block(0, cxp, cyp, length, n_segments, stride, basis, wbasis, pb, rb, dpb, dtb)
+        for j in range(rem):
+            b = lo + j
+            s1 = 0.0
+            for i in range(n_div):
+                for d in range(3):
+                    pv = pb[i + 1, d, j]
+                    dv = pv - q[b, i, d]
+                    out_pts[b, i, d] = pv
+                    out_res[b, 3 * i + d] = dv * scale
+                    sq = dv * dv
+                    s1 = sq if i == 0 and d == 0 else s1 + sq
+                    for c in range(n_par):
+                        out_jac[b, 3 * i + d, c] = dpb[i + 1, d * n_par + c, j] * scale
+            s2 = 0.0
+            for d in range(3):
+                tv = rb[n_div, 3 * d + 2, j]
+                dv = tv - t[b, d]
+                out_tcp[b, d] = tv
+                out_res[b, 3 * n_div + d] = dv
+                sq = dv * dv
+                s2 = sq if d == 0 else s2 + sq
+                for c in range(n_par):
+                    out_jac[b, 3 * n_div + d, c] = dtb[0, d * n_par + c, j]
+            out_s1[b] = s1
+            out_s2[b] = s2
+        lo += _LANES
 
 
 @numba.njit(cache=True, fastmath=_FLAGS)
@@ -773,12 +880,12 @@ def _lm_residuals(width, n_par, n_div, out_p, out_r, out_dp, out_dt, q, t, w, lo
                 row = 3 * i + d
                 for c in range(n_par):
                     for j in range(width):
-                        jac[row * n_par + c, j] = out_dp[j, node, d * n_par + c] * w[lo + j, i]
+                        jac[row * n_par + c, j] = out_dp[node, d * n_par + c, j] * w[lo + j, i]
         for d in range(3):
             row = 3 * n_div + d
             for c in range(n_par):
                 for j in range(width):
-                    jac[row * n_par + c, j] = out_dt[j, node, d * n_par + c]
+                    jac[row * n_par + c, j] = out_dt[0, d * n_par + c, j]
 
 
 @numba.njit(cache=True)
@@ -826,8 +933,8 @@ def _lm_block(
     cy = np.empty((n_modes, width))
     p_ = np.empty((n_out, 3, width))
     r_ = np.empty((n_out, 9, width))
-    dp = np.empty((width, n_out, 3 * n_par))
-    dt = np.empty((width, n_out, 3 * n_par))
+    dp = np.empty((n_out, 3 * n_par, width))
+    dt = np.empty((1, 3 * n_par, width))  # the tip's tangent derivatives only
     res = np.empty((3 * n_div + 3, width))
     jac = np.empty(((3 * n_div + 3) * n_par, width))
     none = np.empty((0, width))
@@ -1334,3 +1441,49 @@ def integrate_jacobian(
     d_positions = out_dp.reshape(batch, n_out, 3, n_par)
     d_tangents = out_dt.reshape(batch, n_out, 3, n_par)
     return positions, rotations, d_positions, d_tangents
+
+
+def residual_jacobian(
+    coeffs: np.ndarray,
+    ideal_points: np.ndarray,
+    ideal_tcp: np.ndarray,
+    length: float,
+    n_segments: int,
+    stride: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Run :func:`_residual_jacobian` on validated float64 arrays of one batch ``B``.
+
+    Parameters
+    ----------
+    coeffs : ndarray, shape (B, 2, K)
+    ideal_points : ndarray, shape (B, n, 3), ``n = n_segments // stride``
+    ideal_tcp : ndarray, shape (B, 3)
+
+    Returns
+    -------
+    residuals : ndarray, shape (B, 3 n + 3)
+    jacobian : ndarray, shape (B, 3 n + 3, 2K)
+    points : ndarray, shape (B, n, 3)
+    tcp : ndarray, shape (B, 3)
+    s1, s2 : ndarray, shape (B,)
+        Unweighted sums of squares of the point and the TCP differences.
+    """
+    batch, _, n_modes = coeffs.shape
+    n_div = n_segments // stride
+    n_res = 3 * n_div + 3
+    cx = np.ascontiguousarray(coeffs[:, 0, :].T)
+    cy = np.ascontiguousarray(coeffs[:, 1, :].T)
+    out_res = np.empty((batch, n_res))
+    out_jac = np.empty((batch, n_res, 2 * n_modes))
+    out_pts = np.empty((batch, n_div, 3))
+    out_tcp = np.empty((batch, 3))
+    out_s1 = np.empty(batch)
+    out_s2 = np.empty(batch)
+    scale = 1.0 / (length * np.sqrt(n_div))
+    _residual_jacobian(
+        cx, cy, np.ascontiguousarray(ideal_points), np.ascontiguousarray(ideal_tcp),
+        float(length), float(scale), int(n_segments), int(stride),
+        gauss_basis(int(n_segments), int(n_modes)), magnus_basis(int(n_segments), int(n_modes)),
+        out_res, out_jac, out_pts, out_tcp, out_s1, out_s2,
+    )  # fmt: skip
+    return out_res, out_jac, out_pts, out_tcp, out_s1, out_s2

@@ -203,6 +203,9 @@ def evaluate(
     t_ideal = check_array(ideal_tcp, "ideal_tcp", (3,))
     length = _check_length(length)
     if jacobian:
+        fused = _evaluate_fused(coeffs, q, t_ideal, length, n_segments, K)
+        if fused is not None:
+            return fused
         points, tcp, d_points, d_tcp = division_poses_jacobian(
             coeffs, length, N_DIVISIONS, n_segments, K=K
         )
@@ -226,6 +229,42 @@ def evaluate(
         jacobian=jac,
         points=points,
         tcp=tcp,
+    )
+
+
+def _evaluate_fused(
+    coeffs: np.typing.ArrayLike,
+    q: np.ndarray,
+    t_ideal: np.ndarray,
+    length: float,
+    n_segments: int,
+    K: int | None,
+) -> Evaluation | None:
+    """:func:`evaluate` with ``jacobian=True`` in one compiled pass
+    (:func:`_kernels.residual_jacobian`), when the ideal shapes broadcast to the coefficients'
+    batch shape; ``None`` otherwise (one coefficient vector against many shapes is left to the
+    broadcasting path, which integrates it once). The values are those of the broadcasting path,
+    bit for bit (tested)."""
+    c, length, per, total = _division_grid(coeffs, length, N_DIVISIONS, n_segments, K)
+    batch_shape = c.shape[:-2]
+    try:
+        if np.broadcast_shapes(batch_shape, q.shape[:-2], t_ideal.shape[:-1]) != batch_shape:
+            return None
+    except ValueError:
+        return None  # the broadcasting path raises numpy's error for incompatible batches
+    flat = np.ascontiguousarray(c.reshape(-1, 2, c.shape[-1]))
+    n_batch = flat.shape[0]
+    qb = np.broadcast_to(q, (*batch_shape, N_DIVISIONS, 3)).reshape(n_batch, N_DIVISIONS, 3)
+    tb = np.broadcast_to(t_ideal, (*batch_shape, 3)).reshape(n_batch, 3)
+    res, jac, points, tcp, s1, s2 = _kernels.residual_jacobian(flat, qb, tb, length, total, per)
+    n_par = jac.shape[-1]
+    return Evaluation(
+        mse1=s1.reshape(batch_shape) / (N_DIVISIONS * length * length),
+        mse2=s2.reshape(batch_shape),
+        residuals=res.reshape(*batch_shape, N_RESIDUALS),
+        jacobian=jac.reshape(*batch_shape, N_RESIDUALS, n_par),
+        points=points.reshape(*batch_shape, N_DIVISIONS, 3),
+        tcp=tcp.reshape(*batch_shape, 3),
     )
 
 
