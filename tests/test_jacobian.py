@@ -123,6 +123,72 @@ def test_evaluate_jacobian_broadcasts_targets_and_coefficients():
         np.testing.assert_array_equal(many.residuals[index], one.residuals)
 
 
+def _numpy_evaluation(c, q, t, length, n_segments, K):
+    """``evaluate(..., jacobian=True)`` assembled with numpy from the kernel-level functions:
+    the reference the fused compiled pass is held to, bit for bit."""
+    points, tcp, d_points, d_tcp = division_poses_jacobian(c, length, n_segments=n_segments, K=K)
+    d = (points - q).reshape(len(c), 24)
+    d_t = tcp - t
+    scale = 1.0 / (length * np.sqrt(8))
+    s1 = np.zeros(len(c))
+    for m in range(24):
+        s1 = d[:, 0] * d[:, 0] if m == 0 else s1 + d[:, m] * d[:, m]
+    s2 = (d_t[:, 0] * d_t[:, 0] + d_t[:, 1] * d_t[:, 1]) + d_t[:, 2] * d_t[:, 2]
+    return {
+        "residuals": np.concatenate([d * scale, d_t], axis=1),
+        "jacobian": stacked(d_points * scale, d_tcp),
+        "points": points,
+        "tcp": tcp,
+        "mse1": s1 / (8 * length * length),
+        "mse2": s2,
+    }
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    size=st.sampled_from([1, 3, 16, 17, 33, 50]),
+    K=st.sampled_from([1, 2, 3, 5]),
+    length=st.sampled_from([0.3, 1.0, 1.7]),
+    n_segments=st.sampled_from([48, 64, 50]),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_fused_evaluate_jacobian_is_the_numpy_assembly_bit_for_bit(
+    size, K, length, n_segments, seed
+):
+    # evaluate(jacobian=True) runs one compiled pass (kinematics._kernels.residual_jacobian); every
+    # output must equal the numpy assembly from division_poses_jacobian, whatever the batch size
+    # (full blocks of 16 and a padded tail)
+    rng = np.random.default_rng(seed)
+    c = sample_coeffs(rng, size, K, "task")
+    q, t = division_poses(sample_coeffs(rng, size, K, "physical"), length, K=K)
+    q = q + rng.normal(scale=0.01, size=q.shape)
+    ev = evaluate(c, q, t, length, n_segments, K=K, jacobian=True)
+    ref = _numpy_evaluation(c, q, t, length, n_segments, K)
+    for name, expected in ref.items():
+        got = getattr(ev, name)
+        assert got.shape == expected.shape, name
+        assert np.array_equal(got, expected), name
+    # the residuals and objectives are those of the forward evaluation
+    fwd = evaluate(c, q, t, length, n_segments, K=K)
+    for name in ("residuals", "points", "tcp", "mse1", "mse2"):
+        assert np.array_equal(getattr(ev, name), getattr(fwd, name)), name
+
+
+def test_fused_evaluate_jacobian_keeps_batch_shapes_and_scalars():
+    rng = np.random.default_rng(11)
+    c = sample_coeffs(rng, 6, 3, "task").reshape(2, 3, 6)
+    q, t = division_poses(sample_coeffs(rng, 6, 3, "physical").reshape(2, 3, 6), K=3)
+    grid = evaluate(c, q, t, K=3, jacobian=True)
+    flat = evaluate(c.reshape(6, 6), q.reshape(6, 8, 3), t.reshape(6, 3), K=3, jacobian=True)
+    assert grid.jacobian.shape == (2, 3, 27, 6) and grid.mse1.shape == (2, 3)
+    assert np.array_equal(grid.jacobian.reshape(6, 27, 6), flat.jacobian)
+    one = evaluate(c[0, 0], q[0, 0], t[0, 0], K=3, jacobian=True)
+    fwd = evaluate(c[0, 0], q[0, 0], t[0, 0], K=3)
+    assert one.jacobian.shape == (27, 6) and np.ndim(one.mse1) == 0
+    assert type(one.mse1) is type(fwd.mse1) and type(one.mse2) is type(fwd.mse2)
+    assert np.array_equal(one.jacobian, flat.jacobian[0]) and one.mse1 == fwd.mse1
+
+
 # ---------------------------------------------------------------- torch autograd
 
 
