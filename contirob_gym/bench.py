@@ -9,11 +9,14 @@ Prints, on one core of this machine:
 - the speed ratio against a pure-Python port of the source paper's Grasshopper script
   (:func:`paper_script_port`, 101 points), timed in the same process;
 - Jacobian throughput at K = 3 and K = 5 (:func:`jacobian_figures`): Jacobians per second of the
-  full 27-residual Jacobian by ``evaluate(..., jacobian=True)`` and by the kernel-level
-  ``division_poses_jacobian``, and the ratios Jacobian time / forward time (``evaluate`` without
-  the Jacobian; ``division_poses``) on the same batch, best of ``--repeat`` interleaved timings,
-  rounded up beside the frozen ``JACOBIAN_COST``, against forward finite differences (2K + 1
-  forward evaluations, timed as one stacked ``evaluate`` call);
+  full 27-residual Jacobian by ``evaluate(..., jacobian=True)`` (one compiled pass that also forms
+  the residuals) and by ``division_poses_jacobian`` (every node's derivatives), and the ratios
+  Jacobian time / forward time (``evaluate`` without the Jacobian; ``division_poses``) on the same
+  batch, best of ``--repeat`` interleaved timings, rounded up beside the frozen ``JACOBIAN_COST``;
+  the compiled kernels alone, without any Python or numpy around them (the residual Jacobian
+  pass against the forward integration of the same nodes: the like-for-like cost of the
+  arithmetic); and forward finite differences (2K + 1 forward evaluations, timed as one stacked
+  ``evaluate`` call);
 - the torch twin's batched ``division_poses`` in float64 and float32 on one thread beside the
   numba kernel, and where its time goes (:func:`torch_figures`).
 
@@ -33,6 +36,7 @@ import numpy as np
 from contirob_gym.kinematics import (
     DEFAULT_SEGMENTS,
     JACOBIAN_COST,
+    bare_kernels,
     division_poses,
     division_poses_jacobian,
     evaluate,
@@ -153,17 +157,21 @@ def jacobian_figures(batch: int, K: int, repeat: int, rng: np.random.Generator) 
     Returns
     -------
     dict
-        Seconds per call (``fwd``, ``jac``, ``kfwd``, ``kjac``, ``fd``), the ratios ``ratio``
-        (``jac / fwd``), ``kratio`` (``kjac / kfwd``) and ``fd_ratio`` (``fd / fwd``), and
-        ``fd_error``, the largest ``|J_fd - J|``.
+        Seconds per call (``fwd``, ``jac``, ``kfwd``, ``kjac``, the bare kernels ``rawfwd`` and
+        ``rawjac``, ``fd``), the ratios ``ratio`` (``jac / fwd``), ``kratio`` (``kjac / kfwd``),
+        ``rawratio`` (``rawjac / rawfwd``) and ``fd_ratio`` (``fd / fwd``), and ``fd_error``, the
+        largest ``|J_fd - J|``.
     """
     c = rng.uniform(-2 * np.pi, 2 * np.pi, (batch, 2, K))
     q, t = division_poses(rng.uniform(-2 * np.pi, 2 * np.pi, (batch, 2, K)))
+    raw = bare_kernels(c, q, t)
     fns = {
         "fwd": lambda: evaluate(c, q, t),
         "jac": lambda: evaluate(c, q, t, jacobian=True),
         "kfwd": lambda: division_poses(c),
         "kjac": lambda: division_poses_jacobian(c),
+        "rawfwd": raw["forward"],
+        "rawjac": raw["jacobian"],
         "fd": lambda: finite_difference_jacobian(c, q, t),
     }
     for fn in fns.values():  # compile / load the cached kernels
@@ -173,6 +181,7 @@ def jacobian_figures(batch: int, K: int, repeat: int, rng: np.random.Generator) 
     out["fd_error"] = float(np.abs(finite_difference_jacobian(c, q, t) - exact).max())
     out["ratio"] = out["jac"] / out["fwd"]
     out["kratio"] = out["kjac"] / out["kfwd"]
+    out["rawratio"] = out["rawjac"] / out["rawfwd"]
     out["fd_ratio"] = out["fd"] / out["fwd"]
     return out
 
@@ -299,6 +308,11 @@ def kinematics_main(argv: list[str] | None = None, prog: str = "contirob bench k
             f"{j['kratio']:5.2f} x division_poses ({args.batch / j['kfwd']:,.0f}/s), ceil "
             f"{math.ceil(j['kratio'])}   (target Jacobian <= 3x forward: "
             f"{verdict(j['kratio'] <= JACOBIAN_TARGET)})"
+        )
+        print(
+            f"         kernels alone           {args.batch / j['rawjac']:12,.0f} Jacobians/s   "
+            f"{j['rawratio']:5.2f} x the forward kernel ({args.batch / j['rawfwd']:,.0f}/s): "
+            f"the arithmetic, like for like"
         )
         print(
             f"         finite differences      {args.batch / j['fd']:12,.0f} Jacobians/s   "

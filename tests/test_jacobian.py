@@ -189,6 +189,25 @@ def test_fused_evaluate_jacobian_keeps_batch_shapes_and_scalars():
     assert np.array_equal(one.jacobian, flat.jacobian[0]) and one.mse1 == fwd.mse1
 
 
+def test_bare_kernels_are_the_evaluation_without_python():
+    from contirob_gym.kinematics import bare_kernels
+
+    rng = np.random.default_rng(2)
+    c = sample_coeffs(rng, 20, 3, "task").reshape(20, 2, 3)
+    q, t = division_poses(sample_coeffs(rng, 20, 3, "physical"), K=3)
+    calls = bare_kernels(c, q, t, 0.7)
+    ev = evaluate(c, q, t, 0.7, jacobian=True)
+    res, jac, points, tcp, s1, s2 = calls["jacobian"]()
+    assert np.array_equal(res, ev.residuals) and np.array_equal(jac, ev.jacobian)
+    assert np.array_equal(s2, ev.mse2) and np.array_equal(points, ev.points)
+    assert np.array_equal(tcp, ev.tcp) and np.array_equal(s1 / (8 * 0.7 * 0.7), ev.mse1)
+    positions, rotations = calls["forward"]()
+    assert np.array_equal(positions[:, 1:], ev.points)
+    assert np.array_equal(rotations[:, -1, :, 2], ev.tcp)
+    with pytest.raises(ValueError, match="one batch"):
+        bare_kernels(c, q[:3], t[:3])
+
+
 # ---------------------------------------------------------------- torch autograd
 
 

@@ -19,6 +19,7 @@ computed in.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,8 +39,9 @@ N_RESIDUALS = 3 * N_DIVISIONS + 3
 
 #: Cost of one residual Jacobian in model evaluations (benchmark protocol version 2,
 #: docs/design.md §5): the batched ratio (Jacobian time / forward time) that ``contirob bench
-#: kinematics`` measures, rounded up, frozen with the protocol version. Finite differences cost
-#: ``2K + 1``.
+#: kinematics`` measured when the protocol was published (4.4-5.3), rounded up, frozen with the
+#: protocol version. The fused Jacobian pass measures about 3.8-4.2 since; the frozen charge is
+#: conservative and stays. Finite differences cost ``2K + 1``.
 JACOBIAN_COST = 6
 
 
@@ -307,3 +309,46 @@ def _evaluate_masked(
         points=full.points,
         tcp=full.tcp,
     )
+
+
+def bare_kernels(
+    coeffs: np.ndarray,
+    ideal_points: np.ndarray,
+    ideal_tcp: np.ndarray,
+    length: float = 1.0,
+    n_segments: int = DEFAULT_SEGMENTS,
+) -> dict[str, Callable[[], object]]:
+    """The compiled kernels behind :func:`evaluate`, as zero-argument calls, for benchmarks.
+
+    ``forward`` integrates the batch to the division points; ``jacobian`` is the one pass behind
+    ``evaluate(..., jacobian=True)`` (residuals, their Jacobian and the sums of squares). Their
+    time ratio is the cost of the Jacobian's arithmetic without any Python or numpy around it
+    (``contirob bench kinematics``).
+
+    Parameters
+    ----------
+    coeffs : ndarray, shape (B, 2, K)
+    ideal_points : ndarray, shape (B, 8, 3)
+    ideal_tcp : ndarray, shape (B, 3)
+    length : float
+    n_segments : int
+        Requested resolution (rounded up to a multiple of 8, as everywhere).
+
+    Returns
+    -------
+    dict
+        ``{"forward": f, "jacobian": g}``.
+    """
+    c, length, per, total = _division_grid(coeffs, length, N_DIVISIONS, n_segments, None)
+    c = np.ascontiguousarray(c)
+    q = check_array(ideal_points, "ideal_points", (N_DIVISIONS, 3))
+    t = check_array(ideal_tcp, "ideal_tcp", (3,))
+    if c.ndim != 3 or q.shape != (c.shape[0], N_DIVISIONS, 3) or t.shape != (c.shape[0], 3):
+        raise ValueError(
+            f"bare_kernels takes one batch: coeffs (B, 2, K), ideal_points (B, 8, 3) and "
+            f"ideal_tcp (B, 3), got {c.shape}, {q.shape}, {t.shape}"
+        )
+    return {
+        "forward": lambda: _kernels.integrate(c, length, total, per),
+        "jacobian": lambda: _kernels.residual_jacobian(c, q, t, length, total, per),
+    }
