@@ -86,7 +86,8 @@ def test_bench_kinematics_prints_jacobian_and_torch_lines(capsys):
     for K in (3, 5):
         assert f"K={K}  evaluate(jacobian=True)" in out
     assert out.count("division_poses_jacobian") == 2
-    assert out.count("Jacobians/s") == 6
+    assert out.count("Jacobians/s") == 8
+    assert out.count("kernels alone") == 2 and "x the forward kernel (" in out
     assert out.count("(target Jacobian <= 3x forward: ") == 4
     assert "2K+1 = 7 forward evaluations" in out
     assert "2K+1 = 11 forward evaluations" in out

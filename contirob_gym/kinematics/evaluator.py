@@ -39,7 +39,7 @@ N_RESIDUALS = 3 * N_DIVISIONS + 3
 
 #: Cost of one residual Jacobian in model evaluations (benchmark protocol version 2,
 #: docs/design.md §5): the batched ratio (Jacobian time / forward time) that ``contirob bench
-#: kinematics`` measured when the protocol was published (4.4-5.3), rounded up, frozen with the
+#: kinematics`` measured when the protocol was published (4.4-5.9), rounded up, frozen with the
 #: protocol version. The fused Jacobian pass measures about 3.8-4.2 since; the frozen charge is
 #: conservative and stays. Finite differences cost ``2K + 1``.
 JACOBIAN_COST = 6

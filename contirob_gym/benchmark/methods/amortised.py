@@ -67,7 +67,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from contirob_gym.benchmark.methods._models import checked_sha256, file_sha256
+from contirob_gym.benchmark.methods._models import checked_sha256, file_sha256, record_path
 from contirob_gym.benchmark.methods.gradient import GaussNewton, GaussNewtonSettings, _Starts
 from contirob_gym.benchmark.protocol import Query, register
 
@@ -221,9 +221,9 @@ def lookup_table(task_name: str) -> LookupTable:
 
 
 def cost_path(model: str | Path) -> Path:
-    """Where the training cost of a model file is written: ``<model stem>.training.json``."""
-    path = Path(model)
-    return path.with_name(path.name.removesuffix(".pt") + ".training.json")
+    """Where the training cost of a model file is written: its training record
+    ``<model stem>.training.json`` (:func:`~contirob_gym.benchmark.methods._models.record_path`)."""
+    return record_path(model)
 
 
 # -- the shared LM refinement -----------------------------------------------------------------

@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any, NoReturn
 
 import numpy as np
 
-from contirob_gym.benchmark.methods._models import checked_sha256, file_sha256
+from contirob_gym.benchmark.methods._models import checked_sha256, file_sha256, record_path
 from contirob_gym.benchmark.protocol import Feedback, Optimizer, register
 
 if TYPE_CHECKING:
@@ -209,7 +209,7 @@ class PPOAgent(Optimizer):
         paths = settings.get("models") or [settings.get("model", PPOSettings.model)]
         costs = []
         for path in paths:
-            cost_path = Path(str(path).removesuffix(".zip") + ".training.json")
+            cost_path = record_path(path)
             if not cost_path.is_file():
                 return None
             data = json.loads(cost_path.read_text())
