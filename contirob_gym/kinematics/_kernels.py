@@ -725,18 +725,9 @@ def _integrate_jacobian(
     cyp = np.empty((n_modes, _LANES))
     lo = 0
     while lo < n_batch:
-        rem = min(_LANES, n_batch - lo)
-        if rem == _LANES:
-            _jac_block(lo, cx, cy, length, n_segments, stride, basis, wbasis, pb, rb, dpb, dtb)
-        else:
-            # the tail runs as one padded block (copies of its last shape): the same lane code
-            # for every shape, so results do not depend on the batch
-            for i in range(n_modes):
-                for j in range(_LANES):
-                    src = lo + min(j, rem - 1)
-                    cxp[i, j] = cx[i, src]
-                    cyp[i, j] = cy[i, src]
-            _jac_block(0, cxp, cyp, length, n_segments, stride, basis, wbasis, pb, rb, dpb, dtb)
+        rem = _jac_block_from(
+            lo, cx, cy, length, n_segments, stride, basis, wbasis, cxp, cyp, pb, rb, dpb, dtb
+        )
         for k in range(1, n_out):
             for m in range(3):
                 for j in range(rem):
@@ -758,6 +749,30 @@ def _jac_block(lo, cx, cy, length, n_segments, stride, basis, wbasis, out_p, out
     _jac_lanes(
         lo, _LANES, cx, cy, length, n_segments, stride, basis, wbasis, out_p, out_r, out_dp, out_dt
     )
+
+
+@numba.njit(cache=True, fastmath=_FLAGS, inline="always")
+def _jac_block_from(
+    lo, cx, cy, length, n_segments, stride, basis, wbasis, cxp, cyp, pb, rb, dpb, dtb
+):  # fmt: skip
+    """:func:`_jac_block` on the shapes from column ``lo`` into the block buffers ``pb, rb, dpb,
+    dtb``; returns how many of its lanes are real shapes.
+
+    A full block reads ``cx, cy`` in place. The tail runs as one padded block in ``cxp, cyp``
+    ``(K, _LANES)`` (copies of its last shape): the same lane code for every shape, so results
+    do not depend on the batch.
+    """
+    rem = min(_LANES, cx.shape[1] - lo)
+    if rem == _LANES:
+        _jac_block(lo, cx, cy, length, n_segments, stride, basis, wbasis, pb, rb, dpb, dtb)
+    else:
+        for i in range(cx.shape[0]):
+            for j in range(_LANES):
+                src = lo + min(j, rem - 1)
+                cxp[i, j] = cx[i, src]
+                cyp[i, j] = cy[i, src]
+        _jac_block(0, cxp, cyp, length, n_segments, stride, basis, wbasis, pb, rb, dpb, dtb)
+    return rem
 
 
 @numba.njit(cache=True, fastmath=_FLAGS)
@@ -806,16 +821,9 @@ def _residual_jacobian(
     cyp = np.empty((n_modes, _LANES))
     lo = 0
     while lo < n_batch:
-        rem = min(_LANES, n_batch - lo)
-        if rem == _LANES:
-            _jac_block(lo, cx, cy, length, n_segments, stride, basis, wbasis, pb, rb, dpb, dtb)
-        else:  # the padded tail block, as in _integrate_jacobian
-            for i in range(n_modes):
-                for j in range(_LANES):
-                    src = lo + min(j, rem - 1)
-                    cxp[i, j] = cx[i, src]
-                    cyp[i, j] = cy[i, src]
-            _jac_block(0, cxp, cyp, length, n_segments, stride, basis, wbasis, pb, rb, dpb, dtb)
+        rem = _jac_block_from(
+            lo, cx, cy, length, n_segments, stride, basis, wbasis, cxp, cyp, pb, rb, dpb, dtb
+        )
         for j in range(rem):
             b = lo + j
             s1 = 0.0
