@@ -49,7 +49,7 @@ SYNTHETIC_SIZES = {"train": 2000, "val": 200, "test": 200}
 #: Box kinds.
 BOXES = ("physical", "wide")
 #: Benchmark protocol versions.
-PROTOCOLS = (1, 2)
+PROTOCOLS = (1, 2, 3)
 #: Noise models of a :class:`Sensing`: noise-free; one fixed draw per target, seeded by the
 #: target (what the benchmark's methods see); a fresh draw per observation from the consumer's
 #: generator (the ``-v0`` envs' ``sensor_noise``).
@@ -407,6 +407,10 @@ def tasks(protocol: int = 2) -> dict[str, Task]:
     """The task registry of a benchmark protocol."""
     if protocol not in PROTOCOLS:
         raise ValueError(f"unknown protocol {protocol!r}; valid protocols: {list(PROTOCOLS)}")
+    if protocol == 3:
+        from contirob_gym.protocols.protocol3.tasks import TASKS as protocol3_tasks
+
+        return protocol3_tasks
     return TASKS if protocol == 2 else TASKS_V1
 
 
