@@ -21,7 +21,7 @@ import numpy as np
 
 from contirob_gym.benchmark.methods._recast import RecastOptimizer
 from contirob_gym.benchmark.observer import CountedProblem
-from contirob_gym.benchmark.problem import SearchSpace, ShapeFitProblem
+from contirob_gym.benchmark.problem import Evaluation, SearchSpace, ShapeFitProblem
 from contirob_gym.benchmark.protocol import Feedback, Optimizer, Query, get_method, seed_int
 from contirob_gym.kinematics import JACOBIAN_COST
 from contirob_gym.tasks import get_task
@@ -209,10 +209,21 @@ def _serve(
     """Evaluate one asked batch through the counted problem: the checked batch and the feedback
     of the method's information class, or ``None`` when the budget ended inside the batch (what
     fits is evaluated, rows whose Jacobian does not fit without it, and the trial ends)."""
-    name = type(opt).__name__
-    if jac and opt.information != "gradient":
+    served = serve_batch(type(opt).__name__, opt.information, counted, X, jac)
+    return None if served is None else (served[0], Feedback(served[1], opt.information))
+
+
+def serve_batch(
+    name: str, information: str, counted: CountedProblem, X: np.ndarray, jac: bool
+) -> tuple[np.ndarray, Evaluation] | None:
+    """Evaluate one batch ``X (n, 2K)`` asked by method ``name`` of class ``information``
+    through the counted problem: the checked batch and its evaluation, or ``None`` when the
+    budget ended inside the batch (what fits is evaluated, rows whose Jacobian does not fit
+    without it, and the trial ends). Shared by the in-process drivers and the isolated worker's
+    parent (:mod:`contirob_gym.protocols.protocol3.isolation`)."""
+    if jac and information != "gradient":
         raise PermissionError(
-            f"{name} (information class {opt.information!r}) asked for a Jacobian; only "
+            f"{name} (information class {information!r}) asked for a Jacobian; only "
             "class 'gradient' may"
         )
     X = counted.problem.space.check(X, name=f"{name}.ask()")
@@ -226,8 +237,7 @@ def _serve(
         if rest:
             counted.evaluate(X[fit : fit + rest])
         return None
-    ev = counted.evaluate(X, jacobian=jac)
-    return X, Feedback(ev, opt.information)
+    return X, counted.evaluate(X, jacobian=jac)
 
 
 def _drive_ask_tell(opt: Optimizer, counted: CountedProblem) -> None:
@@ -290,7 +300,21 @@ def _drive_policy(
 
 
 def run_trial(spec: TrialSpec) -> TrialResult:
-    """Run one trial; never raises (a failure is a ``failed`` result with its traceback)."""
+    """Run one trial; never raises (a failure is a ``failed`` result with its traceback).
+
+    Protocols 1 and 2 run the method in this process; from protocol 3 on it runs isolated in a
+    fresh worker process that sees only what its information class allows
+    (:func:`contirob_gym.protocols.protocol3.isolation.run_isolated`).
+    """
+    if spec.protocol >= 3:
+        from contirob_gym.protocols.protocol3.isolation import run_isolated
+
+        return run_isolated(spec)
+    return run_in_process(spec)
+
+
+def run_in_process(spec: TrialSpec) -> TrialResult:
+    """Run one trial with the method in this process (protocols 1 and 2); never raises."""
     try:
         problem, optimum, truth = make_problem(spec)
         info = get_method(spec.method)
@@ -314,6 +338,14 @@ def run_trial(spec: TrialSpec) -> TrialResult:
             raise RuntimeError(f"method {spec.method!r} finished without evaluating anything")
     except Exception:
         return TrialResult(key=spec.key, status="failed", error=traceback.format_exc())
+    return trial_result(spec, counted, optimum, wall)
+
+
+def trial_result(
+    spec: TrialSpec, counted: CountedProblem, optimum: float, wall: float
+) -> TrialResult:
+    """The ``ok`` result of a finished trial, read off its counter (``counted.best_x`` set)."""
+    assert counted.best_x is not None
     return TrialResult(
         key=spec.key,
         status="ok",

@@ -372,6 +372,13 @@ def _load_archive(version: str) -> tuple[dict[str, np.ndarray], dict]:
     return arrays, meta
 
 
+#: Set in an isolated benchmark worker (protocol 3,
+#: :mod:`contirob_gym.protocols.protocol3.isolation`): ``(version, split, robot) -> (arrays,
+#: manifest)`` returns what the parent sent the worker or raises ``PermissionError``; the loaders
+#: then never read an archive. ``None`` everywhere else.
+ISOLATED_READ: Callable[[str, str, str], tuple[dict[str, np.ndarray], dict]] | None = None
+
+
 def _read(version: str) -> tuple[dict[str, np.ndarray], dict]:
     """The (read-only) arrays and manifest of ``version`` in :func:`data_dir` (cached)."""
     return cached(("archive", version), lambda: _load_archive(version))
@@ -453,7 +460,10 @@ def _checked_read(version: str, split: str, robot: str) -> tuple[dict[str, np.nd
         raise ValueError(f"unknown split {split!r}; valid splits: {list(SPLITS)}")
     if not isinstance(robot, str):
         raise ValueError(f"robot must be a str, got {type(robot).__name__}")
-    arrays, meta = _read(version)
+    if ISOLATED_READ is not None:  # an isolated benchmark worker reads only what it was sent
+        arrays, meta = ISOLATED_READ(version, split, robot)
+    else:
+        arrays, meta = _read(version)
     robots = list(meta["robots"])
     if robot not in robots:
         raise ValueError(f"unknown robot {robot!r} in dataset {version!r}; valid robots: {robots}")

@@ -1,0 +1,586 @@
+"""Protocol 3's trial isolation: the method runs in a fresh worker process behind one channel.
+
+Protocols 1 and 2 run a trial's method in the runner's process, so their information classes and
+their counter hold only for adapters that follow the rules (issue 22: an adapter can read
+``Feedback._ev.residuals``, solve the target handed to ``observe_target`` off the counter, read
+the stored optimum, reset ``CountedProblem.used`` found on the stack, or evaluate through
+``counted.problem``). Under protocol 3 (:func:`run_isolated`, called by
+:func:`contirob_gym.benchmark.runner.run_trial` for ``spec.protocol >= 3``):
+
+- The **parent** builds the trial's problem, its counter (:class:`CountedProblem`), the target, its
+  reference optimum and (noisy tasks) the truth, and keeps them. It starts one worker per trial
+  and answers the worker's requests: it checks and counts every asked batch
+  (:func:`~contirob_gym.benchmark.runner.serve_batch`: the same budget rule, Jacobian rows cost
+  :data:`~contirob_gym.kinematics.JACOBIAN_COST`) and the result is read off its counter only.
+- The **worker** receives, through one ``multiprocessing`` pipe of plain arrays and small dicts
+  (:func:`encode` / :func:`decode`: a JSON header and raw ``float64``/``int64``/``bool`` buffers,
+  never a pickle), exactly what the method's information class allows (:data:`SENT_FIELDS`):
+  ``fitness`` (``scalar``), and ``mse1``, ``mse2`` (``objectives``), ``residuals``
+  (``residual``), ``jacobian`` when asked (``gradient``). Only an amortised method
+  (``Optimizer.amortised``) is sent the target's *reading* (division points, TCP vector, ``L``;
+  never the truth) for ``observe_target``, and its task's ``train`` split (the data it learns
+  from); nothing of ``val`` or ``test`` and no optimum ever reaches a worker.
+- The worker is a fork of a ``forkserver`` that has imported the heavy modules and compiled the
+  kernels (:mod:`._preload`) but read no dataset, so a fresh process per trial is cheap. Before
+  the method is made, the worker installs an audit hook (:func:`install_guard`,
+  :func:`sys.addaudithook`, which cannot be removed) that refuses opening the package's dataset
+  archives, the ``leaderboards/`` files and run stores (any ``*.sqlite``), another process's
+  ``/proc`` entries, ``ctypes`` loading, links and symlinks, and starting programs, and it sets
+  :data:`contirob_gym.datasets.ISOLATED_READ` so the dataset loaders answer only from what the
+  parent sent and refuse the rest with ``PermissionError``.
+- A worker that dies, exceeds :data:`WALL_LIMIT_S`, or breaks the channel protocol gives a
+  ``failed`` trial whose error says which; the parent's state is never at risk. Workers die with
+  their parent (:func:`~contirob_gym.benchmark.executors.die_with_parent`: the forkserver exits
+  when the parent does, and its workers get ``SIGKILL`` then).
+
+The worker drives the method exactly as the in-process runner does (ask/tell with
+populations after each tell, or a callback library through ``run_direct``), so an isolated
+trial of a conforming method gives the same numbers as an in-process one.
+
+Policy methods (``kind == "policy"``, PPO) are refused with a clear error for now: their env
+reads its targets (and on a noisy task the truth) from the dataset, which an isolated worker
+may not; driving them on the reading alone needs an env that takes a target as data.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import struct
+import sys
+import time
+import traceback
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from contirob_gym.benchmark.observer import CountedProblem
+    from contirob_gym.benchmark.protocol import MethodInfo, Optimizer
+    from contirob_gym.benchmark.runner import TrialResult, TrialSpec
+
+__all__ = [
+    "SENT_FIELDS",
+    "WALL_LIMIT_S",
+    "ChannelError",
+    "IsolationError",
+    "decode",
+    "encode",
+    "install_guard",
+    "run_isolated",
+    "worker_context",
+]
+
+#: Wall-time limit of one isolated trial [s]; a worker still running then is killed.
+WALL_LIMIT_S = 1800.0
+#: Seconds the parent waits for a finished worker to exit before killing it.
+JOIN_S = 5.0
+#: Largest message on the channel [bytes] (a 1000 x 27 x 10 Jacobian batch is 2.2 MB).
+MAX_MESSAGE_BYTES = 64 * 2**20
+#: Array dtypes the channel carries.
+CHANNEL_DTYPES = ("float64", "int64", "bool")
+#: What a worker is told of an evaluation, per information class (docs/design.md §5).
+SENT_FIELDS: dict[str, tuple[str, ...]] = {
+    "scalar": ("fitness",),
+    "objectives": ("fitness", "mse1", "mse2"),
+    "residual": ("fitness", "mse1", "mse2", "residuals"),
+    "gradient": ("fitness", "mse1", "mse2", "residuals", "jacobian"),
+}
+#: Modules the forkserver imports (and whose kernels it compiles) before forking workers.
+PRELOAD = ("contirob_gym.protocols.protocol3._preload",)
+
+
+class IsolationError(RuntimeError):
+    """An isolated trial's worker failed: it died, timed out, or its method raised."""
+
+
+class ChannelError(IsolationError):
+    """A message on the worker channel is not one the protocol allows."""
+
+
+# -- the channel: plain arrays and small dicts ------------------------------------------------
+
+
+def encode(message: dict[str, Any]) -> bytes:
+    """Frame a message: ``<u8 header length>``, a JSON header, then the raw array buffers.
+
+    Values may be ``None``, ``bool``, ``int``, ``float`` (``repr``-exact through JSON), ``str``,
+    lists, tuples (sent as lists), ``str``-keyed dicts and numpy arrays of
+    :data:`CHANNEL_DTYPES` (sent as their bytes, so every bit arrives); anything else raises
+    :class:`ChannelError`.
+    """
+    buffers: list[bytes] = []
+
+    def walk(v: Any) -> Any:
+        if isinstance(v, np.ndarray):
+            if v.dtype.name not in CHANNEL_DTYPES:
+                raise ChannelError(f"the channel carries {CHANNEL_DTYPES} arrays, not {v.dtype}")
+            a = np.ascontiguousarray(v)
+            buffers.append(a.tobytes())
+            return {"__array__": len(buffers) - 1, "dtype": a.dtype.name, "shape": list(a.shape)}
+        if isinstance(v, dict):
+            if not all(isinstance(k, str) for k in v) or "__array__" in v:
+                raise ChannelError("channel dicts need str keys other than '__array__'")
+            return {k: walk(x) for k, x in v.items()}
+        if isinstance(v, list | tuple):
+            return [walk(x) for x in v]
+        if v is None or isinstance(v, bool | str):
+            return v
+        if isinstance(v, int | np.integer):
+            return int(v)
+        if isinstance(v, float | np.floating):
+            return float(v)
+        raise ChannelError(f"the channel carries plain data and arrays, not {type(v).__name__}")
+
+    head = json.dumps(walk(message), separators=(",", ":")).encode()
+    return struct.pack("<Q", len(head)) + head + b"".join(buffers)
+
+
+def decode(frame: bytes) -> dict[str, Any]:
+    """Inverse of :func:`encode`; :class:`ChannelError` for a frame it did not make."""
+    if len(frame) < 8:
+        raise ChannelError(f"a frame holds at least 8 bytes, got {len(frame)}")
+    (n,) = struct.unpack("<Q", frame[:8])
+    if 8 + n > len(frame):
+        raise ChannelError(f"header of {n} bytes in a frame of {len(frame)}")
+    try:
+        head = json.loads(frame[8 : 8 + n])
+    except ValueError as exc:
+        raise ChannelError(f"unreadable header: {exc}") from None
+    body = memoryview(frame)[8 + n :]
+    offset = 0
+
+    def walk(v: Any) -> Any:
+        nonlocal offset
+        if isinstance(v, dict):
+            if "__array__" in v:
+                dtype, shape = v.get("dtype"), v.get("shape")
+                if dtype not in CHANNEL_DTYPES or not (
+                    isinstance(shape, list) and all(isinstance(s, int) and s >= 0 for s in shape)
+                ):
+                    raise ChannelError(f"bad array descriptor {v!r}")
+                size = int(np.prod(shape, dtype=np.int64)) * np.dtype(dtype).itemsize
+                if offset + size > len(body):
+                    raise ChannelError("array data runs past the end of the frame")
+                arr = np.frombuffer(body[offset : offset + size], dtype=dtype).reshape(shape)
+                offset += size
+                return arr.copy()
+            return {k: walk(x) for k, x in v.items()}
+        if isinstance(v, list):
+            return [walk(x) for x in v]
+        return v
+
+    out = walk(head)
+    if offset != len(body):
+        raise ChannelError(f"{len(body) - offset} bytes after the last array")
+    if not isinstance(out, dict):
+        raise ChannelError(f"a message is a dict, got {type(out).__name__}")
+    return out
+
+
+def _send(conn: Connection, message: dict[str, Any]) -> None:
+    conn.send_bytes(encode(message))
+
+
+def _recv(conn: Connection) -> dict[str, Any]:
+    return decode(conn.recv_bytes(MAX_MESSAGE_BYTES))
+
+
+# -- the worker's guard ------------------------------------------------------------------------
+
+
+def guarded_paths() -> tuple[Path, ...]:
+    """Folders an isolated worker may not open files in: the package's data folder, the data
+    folder in use (:func:`contirob_gym.datasets.data_dir`) and the checkout's ``leaderboards/``."""
+    import contirob_gym
+    from contirob_gym import datasets
+
+    root = Path(contirob_gym.__file__).resolve().parent
+    folders = {root / "data", datasets.data_dir().resolve(), root.parent / "leaderboards"}
+    return tuple(sorted(folders))
+
+
+#: Audit events refused outright in an isolated worker (loading native code, starting programs,
+#: making links that could alias a guarded file, opening a database).
+REFUSED_EVENTS = frozenset(("ctypes.dlopen", "ctypes.dlsym", "ctypes.dlsym/handle",
+                            "os.system", "os.exec", "os.posix_spawn", "os.spawn",
+                            "subprocess.Popen", "pty.spawn", "os.symlink", "os.link",
+                            "sqlite3.connect", "sqlite3.connect/handle"))  # fmt: skip
+
+
+def _refused_path(path: str, folders: tuple[str, ...], own: str) -> str | None:
+    """Why opening ``path`` is refused (``None``: allowed)."""
+    real = os.path.realpath(path)
+    for folder in folders:
+        if real == folder or real.startswith(folder + os.sep):
+            return f"it lies in {folder}"
+    if real.endswith((".sqlite", ".sqlite-wal", ".sqlite-shm", ".sqlite-journal")):
+        return "it is a run store"
+    parts = real.split(os.sep)
+    if len(parts) > 2 and parts[1] == "proc" and parts[2].isdigit() and parts[2] != own:
+        return "it belongs to another process"
+    return None
+
+
+def install_guard() -> None:
+    """Install the isolated worker's audit hook (irrevocable for the life of the process).
+
+    It raises ``PermissionError`` for the events of :data:`REFUSED_EVENTS` and for ``open`` of a
+    path in :func:`guarded_paths`, of any run store (``*.sqlite``) or of another process's
+    ``/proc`` entry (file descriptors, already open, are let through: the worker inherits none
+    of the parent's files but its channel).
+    """
+    folders = tuple(str(p) for p in guarded_paths())
+    own = str(os.getpid())
+
+    def hook(event: str, args: tuple) -> None:
+        if event in REFUSED_EVENTS:
+            raise PermissionError(f"isolated benchmark worker: {event} is refused")
+        if event == "open" and args and isinstance(args[0], str | bytes | os.PathLike):
+            path = os.fsdecode(args[0])
+            why = _refused_path(path, folders, own)
+            if why is not None:
+                raise PermissionError(
+                    f"isolated benchmark worker: opening {path!r} is refused ({why})"
+                )
+
+    sys.addaudithook(hook)
+
+
+def _supplied_reader(supply: dict[str, Any]) -> Any:
+    """The worker's :data:`contirob_gym.datasets.ISOLATED_READ`: the split the parent sent."""
+
+    def read(version: str, split: str, robot: str) -> tuple[dict[str, np.ndarray], dict]:
+        if supply and (version, split, robot) == (supply["version"], "train", supply["robot"]):
+            arrays = {k: v for k, v in supply["arrays"].items()}
+            for arr in arrays.values():
+                arr.flags.writeable = False
+            return arrays, supply["meta"]
+        raise PermissionError(
+            f"isolated benchmark worker: dataset {version!r} {robot}/{split} is refused (a "
+            "worker reads no dataset; an amortised method is sent its task's train split only)"
+        )
+
+    return read
+
+
+# -- the worker ---------------------------------------------------------------------------------
+
+
+class _Received:
+    """The worker's view of one evaluation: only the fields the parent sent.
+
+    Reading any other field of an :class:`~contirob_gym.kinematics.Evaluation` raises
+    ``PermissionError`` (the parent withheld it), so even ``Feedback._ev`` holds nothing above
+    the method's class.
+    """
+
+    _FIELDS = ("fitness", "mse1", "mse2", "residuals", "jacobian", "points", "tcp")
+
+    def __init__(self, fields: dict[str, Any], information: str) -> None:
+        self._fields = fields
+        self._information = information
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("_"):
+            raise AttributeError(name)
+        fields = self.__dict__["_fields"]
+        if name in fields:
+            return fields[name]
+        if name == "F" and "mse1" in fields:
+            return np.stack([fields["mse1"], fields["mse2"]], axis=-1)
+        if name in self._FIELDS or name == "F":
+            raise PermissionError(
+                f"isolated benchmark worker: {name!r} was withheld by the parent (information "
+                f"class {self.__dict__['_information']!r} is sent {sorted(fields)})"
+            )
+        raise AttributeError(name)
+
+
+class _Stopped(Exception):
+    """The parent ended the trial (budget spent)."""
+
+
+class _Worker:
+    """The worker's side of one trial: makes the method and drives it over the channel."""
+
+    def __init__(self, conn: Connection, init: dict[str, Any]) -> None:
+        from contirob_gym.benchmark.problem import SearchSpace
+        from contirob_gym.benchmark.protocol import get_method
+
+        self.conn = conn
+        info = get_method(init["method"])
+        self.information = info.information
+        space = SearchSpace(init["lower"], init["upper"])
+        seed = np.random.SeedSequence(tuple(init["entropy"]))
+        settings = info.settings_cls(**init["settings"])
+        self.opt: Optimizer = info.cls(space, init["budget"], seed, settings, repeat=init["repeat"])
+        self.exhausted = False
+        if init.get("target") is not None:
+            t = init["target"]
+            self.opt.observe_target(t["points"], t["tcp"], float(t["length"]))
+
+    def serve(self, X: np.ndarray, jac: bool) -> Any:
+        """Ask the parent to evaluate ``X (n, 2K)``: the method's feedback, or ``None`` once the
+        trial has ended."""
+        from contirob_gym.benchmark.protocol import Feedback
+
+        if self.exhausted:
+            return None
+        batch = np.array(X, dtype=np.float64, ndmin=2)
+        _send(self.conn, {"op": "ask", "X": batch, "jacobian": bool(jac)})
+        reply = _recv(self.conn)
+        if reply.get("op") == "stop":
+            self.exhausted = True
+            return None
+        if reply.get("op") != "feedback":
+            raise ChannelError(f"expected feedback or stop, got {reply.get('op')!r}")
+        self.exhausted = bool(reply["exhausted"])
+        return Feedback(_Received(reply["fields"], self.information), self.information)  # type: ignore[arg-type]
+
+    def run(self) -> None:
+        from contirob_gym.benchmark.methods._recast import RecastOptimizer
+        from contirob_gym.benchmark.protocol import Query
+
+        opt = self.opt
+        try:
+            if isinstance(opt, RecastOptimizer):
+                opt.run_direct(self.serve)
+            else:
+                while not self.exhausted:
+                    query = opt.ask()
+                    if query is None:
+                        break
+                    X, jac = (
+                        (query.X, query.jacobian) if isinstance(query, Query) else (query, False)
+                    )
+                    feedback = self.serve(X, jac)
+                    if feedback is None:
+                        break
+                    opt.tell(np.array(X, dtype=np.float64, ndmin=2), feedback)
+                    pop = opt.population()
+                    if pop is not None:
+                        PX, PF = pop
+                        F = None if PF is None else np.asarray(PF, np.float64)
+                        _send(
+                            self.conn, {"op": "population", "X": np.asarray(PX, np.float64), "F": F}
+                        )
+        finally:
+            opt.close()
+
+
+def _worker_main(conn: Connection) -> None:
+    """Entry point of an isolated worker (a fork of the forkserver)."""
+    from contirob_gym import datasets
+    from contirob_gym.benchmark.executors import die_with_parent
+
+    die_with_parent(os.getppid())  # the forkserver, which exits when the trial's parent does
+    try:
+        init = _recv(conn)
+        datasets.ISOLATED_READ = _supplied_reader(init.pop("train", None) or {})
+        datasets.clear_cache()
+        install_guard()
+        worker = _Worker(conn, init)
+        worker.run()
+        _send(conn, {"op": "done"})
+    except (EOFError, BrokenPipeError, ConnectionResetError):
+        os._exit(1)  # the parent is gone
+    except BaseException:
+        try:
+            _send(conn, {"op": "error", "traceback": traceback.format_exc()})
+        except (EOFError, BrokenPipeError, ConnectionResetError):
+            os._exit(1)
+    finally:
+        conn.close()
+
+
+# -- the parent ---------------------------------------------------------------------------------
+
+_CONTEXT: Any = None
+
+
+def worker_context() -> Any:
+    """The ``forkserver`` context (``spawn`` where there is none) whose server preloads
+    :data:`PRELOAD`: the methods and compiled kernels, no dataset."""
+    global _CONTEXT
+    if _CONTEXT is None:
+        methods = multiprocessing.get_all_start_methods()
+        ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+        if ctx.get_start_method() == "forkserver":
+            ctx.set_forkserver_preload(list(PRELOAD))
+        _CONTEXT = ctx
+    return _CONTEXT
+
+
+def _train_supply(spec: TrialSpec, info: MethodInfo) -> dict[str, Any] | None:
+    """The train split an amortised method learns from, as plain arrays (else ``None``)."""
+    if not info.amortised:
+        return None
+    from contirob_gym import datasets
+    from contirob_gym.tasks import get_task
+
+    task = get_task(spec.task, spec.protocol)
+    if task.dataset == "synthetic":  # regenerated from its public seed, no archive to read
+        return None
+    arrays, meta = datasets._read(task.dataset)
+    prefix = f"{task.robot}/train/"
+    sent = {k: np.asarray(v) for k, v in arrays.items() if k.startswith(prefix)}
+    small_meta = {"sha256": meta["sha256"], "robots": meta["robots"]}
+    return {"version": task.dataset, "robot": task.robot, "arrays": sent, "meta": small_meta}
+
+
+def _feedback_fields(ev: Any, information: str, jac: bool) -> dict[str, Any]:
+    fields: dict[str, Any] = {}
+    for name in SENT_FIELDS[information]:
+        if name == "jacobian":
+            fields[name] = ev.jacobian if jac else None
+        else:
+            fields[name] = getattr(ev, name)
+    return fields
+
+
+def _receive(conn: Connection, proc: Any, deadline: float, limit: float) -> dict[str, Any]:
+    """The worker's next message; :class:`IsolationError` when it times out or dies."""
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise IsolationError(
+                f"isolated worker exceeded the wall-time limit of {limit:g} s and was killed"
+            )
+        if conn.poll(min(left, 1.0)):
+            try:
+                return _recv(conn)
+            except (EOFError, ConnectionResetError):
+                proc.join(JOIN_S)
+                raise IsolationError(
+                    f"isolated worker died (exit code {proc.exitcode}) before it finished"
+                ) from None
+            except OSError as exc:  # a frame over MAX_MESSAGE_BYTES
+                raise ChannelError(f"isolated worker broke the channel protocol: {exc}") from None
+        if not proc.is_alive():
+            proc.join(JOIN_S)
+            raise IsolationError(
+                f"isolated worker died (exit code {proc.exitcode}) before it finished"
+            )
+
+
+def _checked_array(msg: dict, key: str, ndim: int, allow_none: bool = False) -> np.ndarray | None:
+    v = msg.get(key)
+    if v is None and allow_none:
+        return None
+    if not isinstance(v, np.ndarray) or v.dtype != np.float64 or v.ndim != ndim:
+        raise ChannelError(
+            f"message {msg.get('op')!r}: {key} must be a float64 array of {ndim} dims"
+        )
+    return v
+
+
+def _drive(spec: TrialSpec, info: MethodInfo, counted: CountedProblem, limit: float) -> None:
+    """Run the worker of one trial, answering its requests through ``counted``."""
+    from contirob_gym.benchmark.runner import serve_batch
+
+    problem = counted.problem
+    init: dict[str, Any] = {
+        "op": "init",
+        "method": spec.method,
+        "settings": dict(spec.settings),
+        "lower": problem.space.lower,
+        "upper": problem.space.upper,
+        "budget": spec.budget,
+        "entropy": list(spec.entropy),
+        "repeat": spec.repeat,
+        "target": None,
+        "train": _train_supply(spec, info),
+    }
+    if info.amortised:  # the reading, never the truth (on a noisy task, problem is the reading)
+        init["target"] = {"points": problem.ideal_points, "tcp": problem.ideal_tcp,
+                          "length": problem.length}  # fmt: skip
+    name = info.cls.__name__
+    ctx = worker_context()
+    parent_conn, child_conn = ctx.Pipe(duplex=True)
+    proc = ctx.Process(target=_worker_main, args=(child_conn,), daemon=True,
+                       name=f"contirob-trial-{spec.method}")  # fmt: skip
+    proc.start()
+    child_conn.close()
+    deadline = time.monotonic() + limit
+    try:
+        _send(parent_conn, init)
+        while True:
+            msg = _receive(parent_conn, proc, deadline, limit)
+            op = msg.get("op")
+            if op == "ask":
+                X = _checked_array(msg, "X", 2)
+                jac = msg.get("jacobian")
+                if not isinstance(jac, bool):
+                    raise ChannelError("message 'ask': jacobian must be true or false")
+                served = None
+                if not counted.exhausted:
+                    served = serve_batch(name, info.information, counted, X, jac)  # type: ignore[arg-type]
+                if served is None:
+                    _send(parent_conn, {"op": "stop"})
+                else:
+                    fields = _feedback_fields(served[1], info.information, jac)
+                    _send(parent_conn, {"op": "feedback", "fields": fields,
+                                        "exhausted": counted.exhausted})  # fmt: skip
+            elif op == "population":
+                PX = _checked_array(msg, "X", 2)
+                PF = _checked_array(msg, "F", 2, allow_none=True)
+                counted.add_generation(PX, PF)  # type: ignore[arg-type]
+            elif op == "done":
+                return
+            elif op == "error":
+                raise IsolationError(
+                    f"the method failed in its isolated worker:\n{msg.get('traceback')}"
+                )
+            else:
+                raise ChannelError(f"isolated worker broke the channel protocol: op {op!r}")
+    finally:
+        parent_conn.close()
+        proc.join(JOIN_S)
+        if proc.is_alive():
+            proc.kill()
+            proc.join()
+
+
+def run_isolated(spec: TrialSpec, wall_limit: float | None = None) -> TrialResult:
+    """Run one trial with its method in an isolated worker process; never raises.
+
+    Parameters
+    ----------
+    spec : TrialSpec
+        The trial (any protocol; the runner calls this for protocol 3 and above).
+    wall_limit : float, optional
+        Wall-time limit [s] of the worker (default :data:`WALL_LIMIT_S`).
+
+    Returns
+    -------
+    TrialResult
+        Read off the parent's counter only (``failed`` with the reason when the worker's method
+        raised, the worker died, timed out or broke the channel protocol).
+    """
+    from contirob_gym.benchmark.observer import CountedProblem
+    from contirob_gym.benchmark.protocol import get_method
+    from contirob_gym.benchmark.runner import TrialResult, make_problem, trial_result
+
+    limit = WALL_LIMIT_S if wall_limit is None else float(wall_limit)
+    try:
+        problem, optimum, truth = make_problem(spec)
+        info = get_method(spec.method)
+        info.settings_cls(**spec.settings)  # a bad setting fails here, in the parent
+        if info.cls.kind == "policy":
+            raise IsolationError(
+                f"{spec.method!r} is a policy method (kind 'policy'); protocol 3's isolated "
+                "workers do not drive policies yet: their env reads its targets from the dataset"
+            )
+        counted = CountedProblem(problem, spec.budget, truth=truth)
+        start = time.perf_counter()
+        _drive(spec, info, counted, limit)
+        wall = time.perf_counter() - start
+        if counted.best_x is None:
+            raise RuntimeError(f"method {spec.method!r} finished without evaluating anything")
+    except Exception:
+        return TrialResult(key=spec.key, status="failed", error=traceback.format_exc())
+    return trial_result(spec, counted, optimum, wall)
