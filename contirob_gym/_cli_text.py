@@ -1,16 +1,33 @@
-"""Help text of the ``contirob`` sub-commands from their module docstrings.
+"""The shared vocabulary of the ``contirob`` sub-commands: plain help text, the default worker
+count, the robot names and deprecated option spellings.
 
 A module docstring is written for the documentation site (reStructuredText roles and literals:
 ``:func:`x` ``, double backticks); ``--help`` shows plain text: its first paragraph, whole, with
-the markup taken out.
+the markup taken out. Every command spells one concept one way (``--repeats N`` for how many
+timing passes or seeds, ``--repeat I`` for which one, ``--robot one_segment`` as the dataset
+names the robots, ``--workers`` defaulting to :data:`DEFAULT_WORKERS`); an old spelling stays
+accepted as a hidden option that warns (:func:`add_deprecated_alias`). This module imports only
+the standard library, so that a parser built from it answers ``--help`` at once.
 """
 
 from __future__ import annotations
 
+import argparse
 import re
+import warnings
+from collections.abc import Sequence
+from typing import Any
 
 _ROLE = re.compile(r":[a-z]+:`~?([^`<]*?)(?:\s*<[^>]*>)?`")
 _LITERAL = re.compile(r"``([^`]*)``")
+
+#: Default of every ``--workers`` option (processes; a result never depends on it).
+DEFAULT_WORKERS = 2
+#: The robots as the datasets name them (``contirob_gym.datasets.ROBOTS``), the only spelling
+#: of every ``--robot`` option.
+ROBOT_NAMES = ("one_segment", "two_segment")
+#: Old ``--robot`` spellings -> the dataset's name (accepted with a warning).
+OLD_ROBOT_NAMES = {"one": "one_segment", "two": "two_segment"}
 
 
 def plain(text: str) -> str:
@@ -26,3 +43,52 @@ def doc_summary(doc: str | None) -> str:
     if not doc:
         return ""
     return plain(doc.strip().split("\n\n")[0])
+
+
+def deprecated(old: str, new: str) -> None:
+    """Warn (``FutureWarning``, shown to command-line users by default) that ``old`` is an old
+    spelling of ``new``."""
+    warnings.warn(f"{old} is deprecated; use {new}", FutureWarning, stacklevel=3)
+
+
+class _DeprecatedAlias(argparse.Action):
+    """Store the value under the new option's ``dest`` after a deprecation warning."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, new: str, **kwargs: Any) -> None:
+        self.new = new
+        super().__init__(option_strings, dest, **kwargs)
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: Any,
+        option_string: str | None = None,
+    ) -> None:
+        deprecated(str(option_string), self.new)
+        setattr(namespace, self.dest, values)
+
+
+def add_deprecated_alias(
+    parser: argparse.ArgumentParser, old: str, new: str, dest: str, **kwargs: Any
+) -> None:
+    """Accept option ``old`` as a hidden, deprecated spelling of option ``new`` (same ``dest``;
+    ``kwargs`` such as ``type`` as for ``new``): it works, warns, and is not in ``--help``."""
+    parser.add_argument(
+        old,
+        action=_DeprecatedAlias,
+        new=new,
+        dest=dest,
+        default=argparse.SUPPRESS,
+        help=argparse.SUPPRESS,
+        **kwargs,
+    )
+
+
+def robot_name(text: str) -> str:
+    """An argparse ``type`` for ``--robot``: the dataset's name; ``one``/``two`` are accepted
+    with a warning and mapped to ``one_segment``/``two_segment``."""
+    if text in OLD_ROBOT_NAMES:
+        deprecated(f"--robot {text}", f"--robot {OLD_ROBOT_NAMES[text]}")
+        return OLD_ROBOT_NAMES[text]
+    return text

@@ -1,8 +1,12 @@
 """The ``contirob`` command: a thin dispatcher to lazily imported sub-commands.
 
-Every sub-command lives beside the code it drives and exposes ``main(argv) -> int``; this module
-only maps command words to ``"module:function"`` entry points, so ``contirob --help`` stays fast
-and no sub-command imports another's heavy dependencies.
+Every sub-command exposes ``main(argv, prog) -> int`` in the module of the code it drives; this
+module maps command words to those ``"module:function"`` entry points and imports only the one a
+command line names, so ``contirob --help`` stays fast and no sub-command imports another's
+dependencies. A command whose module is slow to import also names its parser in :data:`PARSERS`
+(a function in :mod:`contirob_gym.commands` that returns the ``argparse`` parser its ``main``
+uses): the command line is parsed with it first, so ``--help`` and a mistyped option answer
+before the work is imported.
 """
 
 from __future__ import annotations
@@ -10,6 +14,7 @@ from __future__ import annotations
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 #: Command words -> (entry point, one-line help). Multi-word commands use a tuple key.
 COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
@@ -100,6 +105,24 @@ COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
 }
 
 
+#: Command words -> ``"module:function"`` returning the command's parser, for commands whose entry
+#: module is slow to import (the parser module imports only the standard library and yaml).
+PARSERS: dict[tuple[str, ...], str] = {
+    ("bench", "physics"): "contirob_gym.commands.bench:bench_physics_parser",
+    ("bench", "control"): "contirob_gym.commands.bench:bench_control_parser",
+    ("run",): "contirob_gym.commands.benchmark:run_parser",
+    ("train", "ppo"): "contirob_gym.commands.benchmark:train_ppo_parser",
+    ("train", "regressor"): "contirob_gym.commands.benchmark:train_regressor_parser",
+    ("tune-ppo",): "contirob_gym.commands.benchmark:tune_ppo_parser",
+}
+
+
+def _entry(target: str) -> Any:
+    """The object a ``"module:function"`` string names."""
+    module_name, func_name = target.split(":")
+    return getattr(importlib.import_module(module_name), func_name)
+
+
 HELP_WORDS = frozenset({"-h", "--help", "help"})
 VERSION_WORDS = frozenset({"-V", "--version"})
 
@@ -174,6 +197,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"contirob: unknown command {' '.join(argv[:2])!r}\n", file=sys.stderr)
         print(_group_usage(group) if group else _usage(), file=sys.stderr)
         return 2
+    prog = "contirob " + " ".join(key)
+    if key in PARSERS:  # --help and a bad option exit here, before the work is imported
+        _entry(PARSERS[key])(prog).parse_args(rest)
     target, _ = COMMANDS[key]
     module_name, func_name = target.split(":")
     try:
@@ -187,7 +213,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         raise
     func = getattr(module, func_name)
-    prog = "contirob " + " ".join(key)
     return int(func(rest, prog=prog) or 0)
 
 

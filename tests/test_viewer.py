@@ -285,13 +285,13 @@ def test_option_errors_without_run(capsys):
     assert "--target abc: no such shape in synthetic/test" in capsys.readouterr().err
 
 
-def test_default_task_falls_back_with_notice(monkeypatch):
+def test_a_missing_dataset_is_an_error_naming_the_task(monkeypatch):
+    # v0 ships with the package; only a $CONTIROB_DATA_DIR without it gets here
     monkeypatch.setattr(viewer_app.datasets, "available", lambda: [])
-    app = build_app()
-    assert app.task.name == "synthetic" and "not built yet" in app.notice
-    assert app.info()["notice"] == app.notice
-    with pytest.raises(ViewerError, match="--task paper: dataset 'v0' is not built yet"):
-        build_app("paper")
+    for task in (None, "paper"):
+        with pytest.raises(ViewerError, match="--task paper: dataset 'v0' is not built yet"):
+            build_app(task)
+    assert build_app("synthetic").notice == ""  # model-made shapes need no dataset
 
 
 # ------------------------------------------------------------------ the command itself

@@ -1,4 +1,9 @@
-"""``contirob run`` and ``contirob train ppo``: the benchmark's command-line entry points."""
+"""``contirob run`` and ``contirob train ppo``: the benchmark's command-line entry points.
+
+Their parsers are in :mod:`contirob_gym.commands.benchmark` (cheap to import, so ``--help``
+answers without the runner); this module also holds the dataclass-to-parser helper of the
+baseline scripts (:func:`parse_dataclass_args`).
+"""
 
 from __future__ import annotations
 
@@ -11,14 +16,14 @@ import typing
 from collections.abc import Callable
 from pathlib import Path
 
-from contirob_gym._config_io import add_config_arguments, resolve_config
+from contirob_gym._config_io import resolve_config
 from contirob_gym.benchmark.config import (
     ConfigError,
     load_benchmark_config,
     method_config_for_command,
 )
-from contirob_gym.benchmark.executors import EXECUTORS
 from contirob_gym.benchmark.summary import read_curves, results_table, timing_table
+from contirob_gym.commands.benchmark import run_parser, train_ppo_parser
 
 #: Words a boolean option accepts (compared case-insensitively).
 TRUE_WORDS = ("true", "1", "yes")
@@ -130,36 +135,7 @@ def parse_dataclass_args(cls: type[_T], doc: str | None, argv: list[str] | None 
 def run_main(argv: list[str], prog: str = "contirob run") -> int:
     """Run a benchmark config; exit code 0 when every trial succeeded, 1 with failures, 2 on a
     bad config, a damaged results store or a run folder in use by another run."""
-    parser = argparse.ArgumentParser(
-        prog=prog,
-        description="Run a benchmark config through the shared runner. Rerunning the same "
-        "command resumes: only the missing (or failed) trials run. One run at a time writes a "
-        "run folder: while a run holds the folder's lock (OUT/run.lock), a second run into it "
-        "stops at once with an error naming the holder's pid (exit code 2), or with --wait "
-        "waits for it and then resumes. A results.sqlite that is not a database, or is "
-        "damaged, is an error (exit code 2) that leaves the file as it was.",
-    )
-    parser.add_argument(
-        "config",
-        help="benchmark YAML file or shipped name, e.g. quick, paper, v2/paper "
-        "(`contirob configs benchmark` lists them)",
-    )
-    parser.add_argument("--out", type=Path, default=None,
-                        help="run folder (default: runs/<config name>)")  # fmt: skip
-    parser.add_argument(
-        "--executor",
-        choices=sorted(EXECUTORS),
-        default="process",
-        help="where trials run (default: process); never changes a result",
-    )
-    parser.add_argument("--workers", type=int, default=2, help="parallel workers (default: 2)")
-    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    parser.add_argument(
-        "--wait",
-        action="store_true",
-        help="if another run is writing the run folder, wait for it to end and then resume "
-        "(default: stop at once with an error)",
-    )
+    parser = run_parser(prog)
     args = parser.parse_args(argv)
     if args.workers < 1:
         parser.error(f"--workers must be >= 1, got {args.workers}")
@@ -206,16 +182,7 @@ def run_main(argv: list[str], prog: str = "contirob run") -> int:
 
 def train_ppo_main(argv: list[str], prog: str = "contirob train ppo") -> int:
     """Train the PPO agent of a method config on the train split (files written beside it)."""
-    parser = argparse.ArgumentParser(
-        prog=prog,
-        description="Train PPO on the train split of the config's task; writes the model, the "
-        "training curve (CSV) and the training cost (JSON) beside the config. A shipped config "
-        "of an installed package is first copied into --out (default: the current folder).",
-    )
-    add_config_arguments(parser, "ppo, ppo-paper", "train")
-    parser.add_argument("--timesteps", type=int, default=None,
-                        help="override train.total_timesteps (for smoke tests)")  # fmt: skip
-    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    parser = train_ppo_parser(prog)
     args = parser.parse_args(argv)
     found = method_config_for_command(args.config, prog, out=args.out)
     if found is None:

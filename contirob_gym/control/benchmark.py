@@ -1,7 +1,7 @@
-"""Benchmark of the closed loop: samples to settle and wall time per trajectory.
+"""``contirob bench control``: closed-loop samples to settle and wall time per trajectory.
 
-Run as ``python -m contirob_gym.control.benchmark [--n 40] [--seed 0]`` (or through the CLI
-dispatcher as ``func(argv, prog)``). It draws ``n`` scenarios per factory robot with
+Run as ``contirob bench control [--n 40] [--seed 0]`` (or ``python -m
+contirob_gym.control.benchmark``). It draws ``n`` scenarios per factory robot with
 :func:`~contirob_gym.control.scenarios.sample_setpoints` from one seed, runs
 :func:`~contirob_gym.control.closed_loop.simulate_closed_loop` on each (after one untimed warm-up
 run that compiles the numba kernels and identifies the plants) and prints, per robot, the settle
@@ -12,12 +12,12 @@ per statics solve, plus the projected time of a dataset of ``--project`` traject
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
 from tqdm import tqdm
 
+from contirob_gym.commands.bench import bench_control_parser
 from contirob_gym.control.closed_loop import ControllerParams, simulate_closed_loop
 from contirob_gym.control.scenarios import sample_setpoints
 from contirob_gym.physics import one_segment_robot, two_segment_robot
@@ -70,17 +70,9 @@ def run_benchmark(n: int, seed: int, *, progress: bool = True) -> dict[str, dict
     return figures
 
 
-def main(argv: list[str] | None = None, prog: str = "contirob-control-benchmark") -> int:
+def main(argv: list[str] | None = None, prog: str = "contirob bench control") -> int:
     """Command-line entry point: print the closed-loop benchmark figures."""
-    parser = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
-    parser.add_argument("--n", type=int, default=40, help="trajectories per robot (default 40)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the scenarios (default 0)")
-    parser.add_argument(
-        "--project", type=int, default=5000, help="dataset size to project (default 5000)"
-    )
-    parser.add_argument(
-        "--workers", type=int, default=2, help="processes of the projection (default 2)"
-    )
+    parser = bench_control_parser(prog)
     args = parser.parse_args(argv)
     if args.n < 1 or args.project < 1 or args.workers < 1:
         parser.error("--n, --project and --workers must be >= 1")

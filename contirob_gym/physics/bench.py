@@ -1,6 +1,6 @@
 """``contirob bench physics``: Cosserat statics solves per second, cold and warm-started.
 
-Solves ``one_segment_robot()`` (or ``--robot two``) along a slowly varying tension sequence
+Solves ``one_segment_robot()`` (or ``--robot two_segment``) along a slowly varying tension sequence
 (phase-shifted sinusoids around 2.5 N), once cold (every solve from the straight rod) and once
 warm-started (every solve from the previous result, as the closed-loop dataset builder does).
 Runs on one core in this process (nothing is parallelised); the first solve, which may compile
@@ -12,14 +12,13 @@ and the ratio of helical to straight solve time, both measured in this process, 
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 from typing import Any
 
 import numpy as np
 
-from contirob_gym._cli_text import doc_summary
+from contirob_gym.commands.bench import bench_physics_parser
 from contirob_gym.physics.model import (
     Robot,
     one_segment_helical_robot,
@@ -34,8 +33,12 @@ TARGET_MIN = 500.0
 TARGET_GOOD = 2000.0
 
 
-ROBOTS = {"one": one_segment_robot, "two": two_segment_robot}
-HELICAL_ROBOTS = {"one": one_segment_helical_robot, "two": two_segment_helical_robot}
+#: ``--robot`` names (the datasets' robot names) -> factory robot, and its helical counterpart.
+ROBOTS = {"one_segment": one_segment_robot, "two_segment": two_segment_robot}
+HELICAL_ROBOTS = {
+    "one_segment": one_segment_helical_robot,
+    "two_segment": two_segment_helical_robot,
+}
 
 
 def tension_sequence(n: int, period: int, n_tendons: int = 3) -> np.ndarray:
@@ -76,19 +79,7 @@ def _run(
 
 def main(argv: list[str], prog: str) -> int:
     """Print statics solves per second for ``one_segment_robot()`` (default); returns 0."""
-    parser = argparse.ArgumentParser(prog=prog, description=doc_summary(__doc__))
-    parser.add_argument("--solves", type=int, default=2000, help="solves per measurement")
-    parser.add_argument(
-        "--period", type=int, default=400, help="period of the tension sinusoids in solves"
-    )
-    parser.add_argument("--repeats", type=int, default=3, help="passes; the best is reported")
-    parser.add_argument(
-        "--robot", choices=sorted(ROBOTS), default="one", help="one_segment_robot or two_..."
-    )
-    parser.add_argument("--nodes", type=int, default=64, help="n_nodes of every solve (RK4 steps)")
-    parser.add_argument(
-        "--turns", type=float, default=0.25, help="turns per segment of the helical counterpart"
-    )
+    parser = bench_physics_parser(prog)
     args = parser.parse_args(argv)
     if args.solves < 1:
         parser.error("--solves must be >= 1")

@@ -27,11 +27,9 @@ from contirob_gym.kinematics import (
 )
 from contirob_gym.metrics import mse1, mse2
 from contirob_gym.tasks import Task, get_task
+from contirob_gym.viewer._defaults import DEFAULT_TASK
 from contirob_gym.viewer.runs import RunError, RunReplay
 
-#: Default task, and the task used instead when the default's dataset is not built yet.
-DEFAULT_TASK = "paper"
-FALLBACK_TASK = "synthetic"
 #: Segments of the drawn population backbones (the slider's model uses DEFAULT_SEGMENTS).
 POPULATION_SEGMENTS = 24
 #: The slider's backbone is integrated once, on a grid that contains the division points, and
@@ -88,7 +86,7 @@ class ViewerApp:
     method : str or None
         Method label whose trial is replayed by default (``None``: the preferred one).
     notice : str
-        A message for the page (e.g. the task fallback), ``""`` for none.
+        A message for the page (the run's :attr:`RunReplay.notice`), ``""`` for none.
     """
 
     task: Task
@@ -279,25 +277,16 @@ class ViewerApp:
         return out
 
 
-def _task_or_fallback(name: str | None) -> tuple[Task, str]:
-    """The task named (or the default), with the fallback notice when its dataset is missing."""
-    if name is not None:
-        task = get_task(name)
-        if task.dataset != "synthetic" and task.dataset not in datasets.available():
-            raise ViewerError(
-                f"--task {name}: dataset {task.dataset!r} is not built yet (no "
-                f"{task.dataset}.zip in {datasets.data_dir()}); use --task {FALLBACK_TASK} or "
-                f"build it with `contirob generate-dataset configs/dataset_{task.dataset}.yaml`"
-            )
-        return task, ""
-    task = get_task(DEFAULT_TASK)
-    if task.dataset in datasets.available():
-        return task, ""
-    notice = (
-        f"dataset {task.dataset!r} of task {DEFAULT_TASK!r} is not built yet; showing task "
-        f"{FALLBACK_TASK!r} instead (model-made shapes with known coefficients)"
-    )
-    return get_task(FALLBACK_TASK), notice
+def _task(name: str | None) -> Task:
+    """The task named (default :data:`DEFAULT_TASK`); an error when its dataset is not built."""
+    task = get_task(DEFAULT_TASK if name is None else name)
+    if task.dataset != "synthetic" and task.dataset not in datasets.available():
+        raise ViewerError(
+            f"--task {task.name}: dataset {task.dataset!r} is not built yet (no "
+            f"{task.dataset}.zip in {datasets.data_dir()}); use --task synthetic or build it "
+            f"with 'contirob generate-dataset configs/dataset_{task.dataset}.yaml'"
+        )
+    return task
 
 
 def build_app(
@@ -312,8 +301,8 @@ def build_app(
     Parameters
     ----------
     task : str, optional
-        Task name; default the run's task, else ``"paper"`` (``"synthetic"`` with a notice when
-        dataset v0 is not built).
+        Task name; default the run's task, else :data:`DEFAULT_TASK` (``"paper"``, whose dataset
+        v0 ships with the package).
     split : str, optional
         Split; default the run's split, else ``"test"``.
     target : str, optional
@@ -344,7 +333,7 @@ def build_app(
         notice = replay.notice
     else:
         try:
-            task_obj, notice = _task_or_fallback(task)
+            task_obj = _task(task)
         except ValueError as exc:
             raise ViewerError(str(exc) if str(exc).startswith("--") else f"--task: {exc}") from None
         split = split or "test"

@@ -1,6 +1,6 @@
 """Update latency of the viewer: round trips of ``/api/shape`` against one direct kinematics call.
 
-``python -m contirob_gym.viewer.bench`` (proposed as ``contirob bench viewer``) serves the viewer
+``contirob bench viewer`` (or ``python -m contirob_gym.viewer.bench``) serves the viewer
 on a free loopback port in a thread, sends ``--requests`` slider positions (random coefficients
 inside the task's bounds, from a seeded Generator) over one keep-alive HTTP connection, as the
 page does, and prints the round-trip percentiles next to the time of the computation alone
@@ -15,13 +15,15 @@ import json
 import threading
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from contirob_gym._cli_text import doc_summary
-from contirob_gym.metrics import evaluate_coefficients
-from contirob_gym.viewer.app import FALLBACK_TASK, build_app
-from contirob_gym.viewer.server import HOST, make_server
+from contirob_gym.viewer._defaults import BENCH_TASK, HOST
+
+if TYPE_CHECKING:
+    from contirob_gym.viewer.app import ViewerApp
 
 
 def _timed(fn: Callable[[int], object], n: int) -> np.ndarray:
@@ -33,14 +35,18 @@ def _timed(fn: Callable[[int], object], n: int) -> np.ndarray:
     return out * 1e3
 
 
-def measure(task: str = FALLBACK_TASK, requests: int = 2000, seed: int = 0) -> dict[str, dict]:
+def measure(task: str = BENCH_TASK, requests: int = 2000, seed: int = 0) -> dict[str, dict]:
     """Latencies in milliseconds: ``{"round trip", "ViewerApp.shape", "evaluate_coefficients"}``.
 
     Each value is a dict of ``median``, ``p95``, ``p99`` and ``max``.
     """
+    from contirob_gym.metrics import evaluate_coefficients
+    from contirob_gym.viewer.app import build_app
+    from contirob_gym.viewer.server import make_server
+
     if requests < 10:
         raise ValueError(f"requests must be >= 10, got {requests}")
-    app = build_app(task)
+    app: ViewerApp = build_app(task)
     lo, hi = app.task.bounds()
     rng = np.random.default_rng(np.random.SeedSequence(seed))
     C = rng.uniform(lo, hi, (requests, lo.size))
@@ -87,9 +93,9 @@ def measure(task: str = FALLBACK_TASK, requests: int = 2000, seed: int = 0) -> d
 def main(argv: list[str] | None = None, prog: str = "contirob bench viewer") -> int:
     """Print the viewer's update latency table (milliseconds)."""
     p = argparse.ArgumentParser(prog=prog, description=doc_summary(__doc__))
-    p.add_argument("--task", default=FALLBACK_TASK, help=f"task (default {FALLBACK_TASK})")
-    p.add_argument("--requests", type=int, default=2000, help="slider positions (default 2000)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the coefficients (default 0)")
+    p.add_argument("--task", default=BENCH_TASK, help=f"task (default: {BENCH_TASK})")
+    p.add_argument("--requests", type=int, default=2000, help="slider positions (default: 2000)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the coefficients (default: 0)")
     args = p.parse_args(argv)
     try:
         rows = measure(args.task, args.requests, args.seed)

@@ -1,4 +1,8 @@
-"""``contirob view``: serve the interactive backbone viewer on 127.0.0.1."""
+"""``contirob view``: serve the interactive backbone viewer on 127.0.0.1.
+
+The model and the server are imported after the command line is parsed, so ``--help`` is
+immediate.
+"""
 
 from __future__ import annotations
 
@@ -7,8 +11,7 @@ import sys
 import threading
 import webbrowser
 
-from contirob_gym.viewer.app import DEFAULT_TASK, FALLBACK_TASK, ViewerError, build_app
-from contirob_gym.viewer.server import HOST, make_server
+from contirob_gym.viewer._defaults import DEFAULT_TASK, HOST
 
 
 def _parser(prog: str) -> argparse.ArgumentParser:
@@ -21,8 +24,7 @@ def _parser(prog: str) -> argparse.ArgumentParser:
     p.add_argument(
         "--task",
         default=None,
-        help=f"task name (default: the run's task, else {DEFAULT_TASK!r}, or "
-        f"{FALLBACK_TASK!r} with a notice while dataset v0 is not built)",
+        help=f"task name (default: the run's task, else {DEFAULT_TASK})",
     )
     p.add_argument(
         "--split",
@@ -40,7 +42,7 @@ def _parser(prog: str) -> argparse.ArgumentParser:
         "--run",
         default=None,
         metavar="RUN_DIR",
-        help="a folder written by `contirob run` (holding results.sqlite) to replay",
+        help="a folder written by 'contirob run' (holding results.sqlite) to replay",
     )
     p.add_argument(
         "--method",
@@ -52,10 +54,10 @@ def _parser(prog: str) -> argparse.ArgumentParser:
     p.add_argument(
         "--host", default=HOST, help=f"address to bind; only {HOST} (or localhost) is accepted"
     )
-    p.add_argument("--port", type=int, default=0, help="port (default 0: a free port)")
+    p.add_argument("--port", type=int, default=0, help="port (default: 0, a free port)")
     p.add_argument("--no-browser", action="store_true", help="do not open a web browser")
     p.add_argument("--verbose", action="store_true", help="log every request to stderr")
-    return p  # fmt: skip
+    return p
 
 
 def main(argv: list[str] | None = None, prog: str = "contirob view") -> int:
@@ -69,6 +71,9 @@ def main(argv: list[str] | None = None, prog: str = "contirob view") -> int:
         Program name for usage and messages.
     """
     args = _parser(prog).parse_args(sys.argv[1:] if argv is None else argv)
+    from contirob_gym.viewer.app import ViewerError, build_app
+    from contirob_gym.viewer.server import make_server
+
     try:
         app = build_app(args.task, args.split, args.target, args.run, args.method)
         server = make_server(app, args.host, args.port, args.verbose)

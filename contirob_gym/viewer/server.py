@@ -48,13 +48,12 @@ from importlib import resources
 from typing import TYPE_CHECKING
 from urllib.parse import parse_qs, urlsplit
 
+from contirob_gym.viewer._defaults import HOST
 from contirob_gym.viewer.app import ViewerApp, parse_coeffs
 
 if TYPE_CHECKING:
     import socket
 
-#: The only address the viewer binds to.
-HOST = "127.0.0.1"
 #: Host names accepted for ``HOST``.
 LOOPBACK_NAMES = ("127.0.0.1", "localhost")
 #: Content types of the static files, by suffix.

@@ -55,7 +55,6 @@ and for ``nearest-neighbour`` the time to build its table, measured once by
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import dataclasses
 import functools
@@ -885,19 +884,10 @@ def record_table_cost(
 def main(argv: list[str] | None = None, prog: str = "contirob train regressor") -> int:
     """``contirob train regressor CONFIG``: train a regressor config's models (one per seed), or
     record a nearest-neighbour config's table build time; files are written beside the config."""
-    from contirob_gym._config_io import add_config_arguments
     from contirob_gym.benchmark.config import method_config_for_command
+    from contirob_gym.commands.benchmark import train_regressor_parser
 
-    parser = argparse.ArgumentParser(
-        prog=prog,
-        description="Train the regressor of a method config on its task's train split (early "
-        "stopping on val), one model per train.seeds entry; writes each model and its "
-        "<model stem>.training.json beside the config. Given a nearest-neighbour config, "
-        "records the time to build its look-up table in its cost_file.",
-    )
-    add_config_arguments(parser, "regressor", "train")
-    parser.add_argument("--epochs", type=int, default=None,
-                        help="override train.epochs (for smoke tests)")  # fmt: skip
+    parser = train_regressor_parser(prog)
     args = parser.parse_args(argv)
     found = method_config_for_command(args.config, prog, out=args.out)
     if found is None:

@@ -414,34 +414,16 @@ def _val_objective(settings: dict, task: str, n_targets: int, budget: int) -> fl
 
 def tune_main(argv: list[str], prog: str = "contirob tune-ppo") -> int:
     """Tune PPO's main knobs on the val split with short trainings (seeded Optuna TPE)."""
-    import argparse
     import sys
     import tempfile
 
     import optuna
     import yaml
 
-    from contirob_gym._config_io import add_config_arguments
     from contirob_gym.benchmark.config import method_config_for_command
+    from contirob_gym.commands.benchmark import tune_ppo_parser
 
-    parser = argparse.ArgumentParser(
-        prog=prog,
-        description="Tune PPO's learning_rate, n_steps, ent_coef and max_step on the val split "
-        "(never test): each Optuna trial trains one model for --timesteps on the train split "
-        "and scores it by the mean log10(fitness / optimum) over --targets val shapes at "
-        "--budget. The study is stored in configs/methods/tuned/<task>/<stem>.study.sqlite "
-        "(rerunning continues it); the best settings are written to "
-        "configs/methods/tuned/<task>/<stem>.yaml at full training length, to be retrained "
-        "with `contirob train ppo` (three seeds).",
-    )
-    add_config_arguments(parser, "ppo-paper (protocol 2, with models)", "tune")
-    parser.add_argument("--trials", type=int, default=8, help="Optuna trials (default 8)")
-    parser.add_argument("--timesteps", type=int, default=None,
-                        help="training per trial (default: total_timesteps / 10)")  # fmt: skip
-    parser.add_argument("--targets", type=int, default=20, help="val targets (default 20)")
-    parser.add_argument("--budget", type=int, default=200, help="evaluations (default 200)")
-    parser.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
-    parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
+    parser = tune_ppo_parser(prog)
     args = parser.parse_args(argv)
     found = method_config_for_command(args.config, prog, out=args.out)
     if found is None:
