@@ -6,15 +6,15 @@ A module docstring is written for the documentation site (reStructuredText roles
 the markup taken out. Every command spells one concept one way (``--repeats N`` for how many
 timing passes or seeds, ``--repeat I`` for which one, ``--robot one_segment`` as the dataset
 names the robots, ``--workers`` defaulting to :data:`DEFAULT_WORKERS`); an old spelling stays
-accepted as a hidden option that warns (:func:`add_deprecated_alias`). This module imports only
-the standard library, so that a parser built from it answers ``--help`` at once.
+accepted as a hidden option that warns on stderr (:func:`add_deprecated_alias`). This module
+imports only the standard library, so that a parser built from it answers ``--help`` at once.
 """
 
 from __future__ import annotations
 
 import argparse
 import re
-import warnings
+import sys
 from collections.abc import Sequence
 from typing import Any
 
@@ -45,10 +45,10 @@ def doc_summary(doc: str | None) -> str:
     return plain(doc.strip().split("\n\n")[0])
 
 
-def deprecated(old: str, new: str) -> None:
-    """Warn (``FutureWarning``, shown to command-line users by default) that ``old`` is an old
-    spelling of ``new``."""
-    warnings.warn(f"{old} is deprecated; use {new}", FutureWarning, stacklevel=3)
+def deprecated(old: str, new: str, prog: str = "contirob") -> None:
+    """Tell the user on stderr that ``old`` is an old spelling of ``new`` (the message of
+    Python 3.13's ``add_argument(deprecated=True)``, with the new spelling)."""
+    print(f"{prog}: warning: {old} is deprecated; use {new}", file=sys.stderr)
 
 
 class _DeprecatedAlias(argparse.Action):
@@ -65,7 +65,7 @@ class _DeprecatedAlias(argparse.Action):
         values: Any,
         option_string: str | None = None,
     ) -> None:
-        deprecated(str(option_string), self.new)
+        deprecated(f"option {option_string!r}", f"{self.new!r}", parser.prog)
         setattr(namespace, self.dest, values)
 
 

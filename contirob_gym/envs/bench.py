@@ -1,12 +1,12 @@
 """``contirob bench env``: steps per second of ContinuumFit-v0, ContinuumTrack-v0, Pendulum-v1 and
 the vector envs.
 
-All figures are measured in one process, in interleaved rounds, so that their ratios hold even
-on a loaded machine; the reported rate of each is the median over the rounds. Targets (the env
-issue): the single env at least half Pendulum-v1's rate, and the 64-env vector env at least 10x
-the single env's env-steps per second. The tracking env (skipped with ``--skip-track``) has the
-targets of its issue: the single env at least half Pendulum-v1's rate, and the 64-env vector env
-at least 10x Pendulum-v1's (single-env) steps per second.
+All figures are measured in one process, in ``--repeats`` interleaved passes, so that their
+ratios hold even on a loaded machine; the reported rate of each is the median over the passes.
+Targets (the env issue): the single env at least half Pendulum-v1's rate, and the 64-env vector
+env at least 10x the single env's env-steps per second. The tracking env (skipped with
+``--skip-track``) has the targets of its issue: the single env at least half Pendulum-v1's
+rate, and the 64-env vector env at least 10x Pendulum-v1's (single-env) steps per second.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 
 import contirob_gym  # noqa: F401  (registers the envs)
-from contirob_gym._cli_text import doc_summary
+from contirob_gym._cli_text import add_deprecated_alias, doc_summary
 
 #: Used when the requested id's dataset is not built yet (same K, same per-step cost).
 FALLBACK_ID = "ContinuumFitSynthetic-v0"
@@ -74,23 +74,44 @@ def _track_kwargs(env_id: str, seed: int) -> tuple[dict, str]:
 def main(argv: list[str] | None = None, prog: str = "contirob bench env") -> int:
     """Run the benchmark and print the rates and their ratios; returns 0 (1 if a target missed)."""
     parser = argparse.ArgumentParser(prog=prog, description=doc_summary(__doc__))
-    parser.add_argument("--env-id", default="ContinuumFit-v0", help="single env id to measure")
-    parser.add_argument("--steps", type=int, default=20000, help="single-env steps per round")
-    parser.add_argument("--num-envs", type=int, default=64, help="sub-envs of the vector env")
-    parser.add_argument("--vector-steps", type=int, default=1000, help="vector steps per round")
-    parser.add_argument("--rounds", type=int, default=5, help="interleaved measurement rounds")
     parser.add_argument(
-        "--threads", type=int, nargs="+", default=[1, 2], help="vector kernel thread counts"
+        "--env-id", default="ContinuumFit-v0", help="single env id (default: ContinuumFit-v0)"
     )
     parser.add_argument(
-        "--track-id", default="ContinuumTrack-v0", help="tracking env id to measure"
+        "--steps", type=int, default=20000, help="single-env steps per pass (default: 20000)"
+    )
+    parser.add_argument(
+        "--num-envs", type=int, default=64, help="sub-envs of the vector env (default: 64)"
+    )
+    parser.add_argument(
+        "--vector-steps", type=int, default=1000, help="vector steps per pass (default: 1000)"
+    )
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=5,
+        help="interleaved timing passes; the median is reported (default: 5)",
+    )
+    add_deprecated_alias(parser, "--rounds", "--repeats", dest="repeats", type=int)
+    parser.add_argument(
+        "--threads",
+        type=int,
+        nargs="+",
+        default=[1, 2],
+        help="thread counts of the vector kernel (default: 1 2)",
+    )
+    parser.add_argument(
+        "--track-id",
+        default="ContinuumTrack-v0",
+        help="tracking env id (default: ContinuumTrack-v0)",
     )
     parser.add_argument("--skip-track", action="store_true", help="do not measure tracking")
-    parser.add_argument("--seed", type=int, default=0,
-                        help="seed of the resets and random actions (default 0)")  # fmt: skip
+    parser.add_argument(
+        "--seed", type=int, default=0, help="seed of the resets and random actions (default: 0)"
+    )
     parser.add_argument("--strict", action="store_true", help="exit 1 when a target is missed")
     args = parser.parse_args(argv)
-    for name in ("steps", "num_envs", "vector_steps", "rounds"):
+    for name in ("steps", "num_envs", "vector_steps", "repeats"):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be >= 1")
 
@@ -145,7 +166,7 @@ def main(argv: list[str] | None = None, prog: str = "contirob bench env") -> int
     rates: dict[str, list[float]] = {"env": [], "pendulum": [], "track": []}
     rates.update({f"vector{t}": [] for t in vectors})
     rates.update({f"track_vector{t}": [] for t in track_vectors})
-    for _ in range(args.rounds):
+    for _ in range(args.repeats):
         rates["pendulum"].append(_single_rate(pendulum, pend_actions))
         rates["env"].append(_single_rate(env, single_actions))
         for t, v in vectors.items():
