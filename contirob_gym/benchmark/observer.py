@@ -1,8 +1,9 @@
 """The counter and observer: the one place where a trial's evaluations are counted and recorded.
 
 :class:`CountedProblem` wraps a :class:`~contirob_gym.benchmark.problem.ShapeFitProblem` with a
-budget. Every evaluation of a trial goes through :meth:`CountedProblem.evaluate` (ask/tell methods)
-or :meth:`CountedProblem.record` (RL agents, whose env steps evaluate), which
+budget. Every evaluation of a trial goes through :meth:`CountedProblem.evaluate`: an ask/tell
+method's batches, and for an RL agent the coefficients of each env step, which the runner
+evaluates here after the step (so one step is one counted evaluation). It
 
 - refuses any evaluation past the budget (:class:`BudgetExceeded`),
 - counts evaluations,
@@ -93,12 +94,6 @@ class CountedProblem:
         ev = self.problem.evaluate_batch(X, jacobian=jacobian)
         self._observe(X, ev.mse1, ev.mse2, cost)
         return ev
-
-    def record(self, X: np.ndarray, mse1: np.ndarray, mse2: np.ndarray) -> None:
-        """Count and observe evaluations made elsewhere (an env step): ``X (n, 2K)``, ``(n,)``."""
-        X = np.atleast_2d(np.asarray(X, dtype=np.float64))
-        self._reserve(X.shape[0])
-        self._observe(X, np.atleast_1d(mse1), np.atleast_1d(mse2))
 
     def _reserve(self, n: int) -> None:
         if n < 1:

@@ -9,13 +9,14 @@ The runner (:mod:`contirob_gym.benchmark.runner`) owns the loop::
         opt.tell(X, Feedback(ev, opt.information))   # only what the method's class may see
         opt.population()           # (X, F) of the current generation, for population methods
 
-A method of information class ``gradient`` may ask with ``Query(X, jacobian=True)``; the
-evaluation then carries the residual Jacobian, and each row is charged
-:data:`~contirob_gym.kinematics.JACOBIAN_COST` evaluations (docs/design.md §5).
-
 so a method never holds the problem and cannot evaluate past its budget or around the counter
-(COCO's suite / observer / solver split, pymoo's ask-and-tell interface). Methods register under a
-name with :func:`register`; the registry maps names to adapter classes (STYLE item 3).
+(COCO's suite / observer / solver split, pymoo's ask-and-tell interface). A method of information
+class ``gradient`` may ask with ``Query(X, jacobian=True)``; the evaluation then carries the
+residual Jacobian, and each row is charged :data:`~contirob_gym.kinematics.JACOBIAN_COST`
+evaluations (docs/design.md §5).
+
+Methods register under a name with :func:`register`: the registry maps names to adapter classes,
+so the runner looks a method up by its config's name and never branches on it.
 """
 
 from __future__ import annotations
