@@ -1,6 +1,6 @@
 """Benchmark protocol 2's scoring: its constants and every statistic, in one place.
 
-docs/design.md §5 fixes what is scored; this module is the only implementation. The leaderboard
+docs/design.md §5 fixes what is scored; this module computes every reported score. The leaderboard
 (:mod:`contirob_gym.leaderboard`), the run summary of ``contirob run``
 (:mod:`contirob_gym.benchmark.summary`) and the tests read it, so a number means the same thing
 everywhere. Protocol 1's published leaderboard reuses :func:`iqm` and :func:`bootstrap_ci` with its

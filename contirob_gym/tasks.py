@@ -13,8 +13,8 @@ Tasks are scoped by benchmark protocol (docs/design.md §5):
   The ``-v0`` environments use these, so their behaviour never changes in place.
 
 The physical box rule: per coordinate ``j``, the half-width is ``1.5 max_i |c*_ij|`` over the
-``train`` optima ``c*``, rounded up to two significant digits and capped at ``2 pi``. Every
-``val``/``test`` optimum lies inside ``1/1.2`` of it (tested).
+``train`` optima ``c*`` (at least 1e-3 rad), rounded up to two significant digits and capped at
+``2 pi``. Every ``val``/``test`` optimum lies inside ``1/1.2`` of it (tested).
 
 The sensing contract: what a task's methods are given of each target is one value,
 :attr:`Task.sensing` (a :class:`Sensing`: the sensed division points, the noise std, the noise
@@ -67,7 +67,9 @@ def _round_up(x: float, digits: int = 2) -> float:
 
 
 def physical_half_width(train_optima: np.ndarray) -> np.ndarray:
-    """The physical box rule: ``min(2 pi, round_up(1.5 max_i |c*_ij|))`` per coordinate.
+    """The physical box rule: ``min(2 pi, round_up(max(1.5 max_i |c*_ij|, 1e-3)))`` per
+    coordinate ``j``, ``round_up`` to two significant digits; the 1e-3 rad floor keeps a
+    coordinate whose ``train`` optima are all (nearly) 0 from a zero-width box.
 
     Parameters
     ----------

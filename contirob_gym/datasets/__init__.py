@@ -73,7 +73,8 @@ __all__ = [
     "use_data_dir",
 ]
 
-#: Robots of the shipped datasets.
+#: Robots of every dataset version, in the order the v0 builder seeds them; v1 adds the helical
+#: ones (a version's own robots: ``manifest(version)["robots"]``).
 ROBOTS = ("one_segment", "two_segment")
 #: Fixed splits of every shipped dataset.
 SPLITS = ("train", "val", "test")

@@ -44,8 +44,10 @@ class ContinuumFitEnv(gym.Env[np.ndarray, np.ndarray]):
 
     `Box(-1, 1, (2K,), float32)`: coefficient increments in units of `max_step`, flat layout
     `(c_x0, ..., c_x{K-1}, c_y0, ..., c_y{K-1})`. After each action the coefficients are clipped to
-    the task's box `Task.bounds()` (currently $|c| \le 2\pi$, which contains every reference
-    optimum with margin). An action that is not finite, outside `[-1, 1]` or of the wrong shape
+    the task's box `Task.bounds()`: the wide box $|c| \le 2\pi$ for protocol 1's tasks (what the
+    `-v0` ids pass), the physical box around the `train` optima for protocol 2's (a task name
+    given to the class itself, and the `...Physical` ids); both contain every reference optimum
+    with margin. An action that is not finite, outside `[-1, 1]` or of the wrong shape
     raises `ValueError`. Actions of any real dtype are accepted and converted exactly to float64
     (float16/32/64 in either byte order, signed and unsigned integers, lists of numbers); actions
     of another kind (complex, boolean, string (unicode or bytes) and object arrays) raise

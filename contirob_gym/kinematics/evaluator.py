@@ -11,10 +11,10 @@ so that ``|r|^2 = MSE1 + MSE2``, ``MSE1 = (1/8) sum_i |p(s_i) - q_i|^2 / L^2`` a
 integrator (:func:`division_poses_jacobian`): the exact derivative of what
 :func:`~contirob_gym.kinematics.forward_kinematics` computes, not a finite difference.
 
-Every module that scores coefficients (metrics, reference optima, the benchmark problem,
-:func:`~contirob_gym.identify`) goes through this module, so the arithmetic is written once: the
-sums run in a fixed order (:func:`sum_of_squares`), so a value never depends on the batch it is
-computed in.
+The metrics, the reference optima, the benchmark problem and :func:`~contirob_gym.identify` score
+coefficients through this module (``identify``'s compiled solver and the trackers' per-frame LM
+still form their residuals in their kernels); its sums run in a fixed order
+(:func:`sum_of_squares`), so a value never depends on the batch it is computed in.
 """
 
 from __future__ import annotations

@@ -169,7 +169,7 @@ class LookupTable:
     ids : ndarray, shape (n,)
         Shape ids.
     features : ndarray, shape (n, 27)
-        :func:`shape_features` of the noise-free shapes.
+        :func:`shape_features` of the noise-free shapes, as sensed (unsensed points read as 0).
     coeffs : ndarray, shape (n, 2K)
         Their reference-optimum coefficients (flat layout).
     seconds : float
@@ -218,8 +218,8 @@ def lookup_table(task_name: str) -> LookupTable:
 
     Memoised in the one dataset cache (:func:`contirob_gym.datasets.cached`, so a different
     data folder gets its own) under the task's dataset, robot, ``K`` and sensing key
-    (:attr:`~contirob_gym.tasks.Sensing.key`): tasks that sense differently (``helical``,
-    ``sparse``, ``fewer``) never share a table.
+    (:attr:`~contirob_gym.tasks.Sensing.key`): tasks on the same shapes that sense differently
+    (``helical`` senses every point, ``sparse`` and ``fewer`` only some) never share a table.
     """
     from contirob_gym.datasets import cached
 

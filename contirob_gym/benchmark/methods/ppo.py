@@ -1,4 +1,8 @@
-"""PPO (Schulman et al., arXiv:1707.06347) from stable-baselines3, acting in ``ContinuumFit-v0``.
+"""PPO (Schulman et al., arXiv:1707.06347) from stable-baselines3, acting in a ContinuumFit env.
+
+The env is the protocol's (:data:`ENV_IDS`): ``ContinuumFit-v0`` for protocol 1, and for
+protocol 2 ``ContinuumFit-v1``, the id its models were trained in (now an alias of
+``ContinuumFitPhysical-v0``, kept so that the published agents run in their frozen env).
 
 Training (``contirob train ppo configs/methods/ppo.yaml``) uses the task's ``train`` split only and
 writes beside the config: the model (``settings.model``), the training curve
@@ -265,10 +269,10 @@ class PPOAgent(Optimizer):
         return action
 
     def ask(self) -> NoReturn:  # a policy is driven in the env, never by ask/tell
-        raise TypeError("PPOAgent is a policy method: the runner drives it in ContinuumFit-v0")
+        raise TypeError(f"PPOAgent is a policy method: the runner drives it in {self.env_id}")
 
     def tell(self, X: np.ndarray, evaluation: Feedback) -> None:
-        raise TypeError("PPOAgent is a policy method: the runner drives it in ContinuumFit-v0")
+        raise TypeError(f"PPOAgent is a policy method: the runner drives it in {self.env_id}")
 
 
 def train(
