@@ -200,13 +200,18 @@ def success_rule(protocol: int = 2) -> tuple[float, float]:
     The one definition every consumer reads (the leaderboards, :meth:`contirob_gym.tasks.Task.
     success_rule` and the environments): protocol 2 :data:`SUCCESS_FACTOR`, :data:`SUCCESS_ATOL`
     (``2 optimum + 1e-9``); protocol 1 :data:`V1_SUCCESS_FACTOR`, :data:`V1_SUCCESS_ATOL`
-    (``1.1 optimum + 1e-6``, frozen).
+    (``1.1 optimum + 1e-6``, frozen); protocol 3 its own module's
+    (:func:`contirob_gym.protocols.protocol3.scoring.success_rule`).
     """
     if protocol == 2:
         return SUCCESS_FACTOR, SUCCESS_ATOL
     if protocol == 1:
         return V1_SUCCESS_FACTOR, V1_SUCCESS_ATOL
-    raise ValueError(f"unknown protocol {protocol!r}; valid protocols: [1, 2]")
+    if protocol == 3:
+        from contirob_gym.protocols.protocol3.scoring import success_rule as protocol3_rule
+
+        return protocol3_rule()
+    raise ValueError(f"unknown protocol {protocol!r}; valid protocols: [1, 2, 3]")
 
 
 def success_threshold(optimum: np.typing.ArrayLike) -> float | np.ndarray:
