@@ -23,7 +23,7 @@ from contirob_gym.benchmark.methods.amortised import (
     shape_features,
 )
 from contirob_gym.benchmark.protocol import get_method
-from contirob_gym.benchmark.runner import TrialSpec, _targets, plan_trials, run_trial
+from contirob_gym.benchmark.runner import TrialSpec, plan_trials, run_trial
 from contirob_gym.kinematics import JACOBIAN_COST
 from contirob_gym.tasks import Task, get_task
 
@@ -33,7 +33,7 @@ TINY = {"seeds": [0, 1], "hidden": [8], "epochs": 5, "patience": 5, "torch_threa
 
 def _spec(method: str, settings: dict, task: str, split: str, index: int, budget: int,
           repeat: int = 0) -> TrialSpec:  # fmt: skip
-    target = str(_targets(task, split).ids[index].item())
+    target = str(get_task(task).targets(split).ids[index].item())
     return TrialSpec(method, method, settings, task, split, index, target, repeat, budget,
                      (0, 1, index, repeat), "t")  # fmt: skip
 
@@ -57,7 +57,7 @@ def tiny_regressor(tmp_path_factory) -> MethodEntry:
 
 
 def test_features_are_the_residual_scaling():
-    shapes = _targets("paper", "train")
+    shapes = get_task("paper").targets("train")
     f = shape_features(shapes.division_points[:2], shapes.tcp[:2], shapes.length)
     assert f.shape == (2, 27)
     # squared feature distance = MSE1 + MSE2 of one shape's data against the other's
@@ -144,7 +144,8 @@ def test_training_never_reads_the_test_split(monkeypatch):
     for task in ("paper", "noisy"):  # noisy: the seeded readings of train and val shapes
         _, info = amortised.fit(task, 0, t)
         assert info["n_train"] == 2000 and info["n_val"] == 200
-    assert amortised._build_table("paper").features.shape == (2000, 27)
+    datasets.clear_cache()  # the table is built now, under the guard
+    assert amortised.lookup_table("paper").features.shape == (2000, 27)
     with pytest.raises(ValueError, match="not 'test'"):
         amortised.training_pairs("paper", "test")
 

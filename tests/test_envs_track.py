@@ -11,7 +11,6 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
-from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import contirob_gym.datasets as datasets
@@ -26,6 +25,7 @@ from contirob_gym.envs import (
 )
 from contirob_gym.envs._testing import assert_same
 from contirob_gym.kinematics import division_poses, evaluate
+from tests._vector_helpers import compare_with_sync
 
 L = 0.25
 ZERO = np.zeros(6, np.float32)
@@ -391,26 +391,6 @@ def test_rgb_array_frames_and_a_recorded_video(tmp_path):
 # ----------------------------------------------------------------------------- vector env
 
 
-def _compare(env_id, num_envs, n_steps, seed, **kwargs):
-    vec = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
-                       **kwargs)  # fmt: skip
-    sync = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync", **kwargs)
-    assert isinstance(vec.unwrapped, ContinuumTrackVectorEnv) and isinstance(sync, SyncVectorEnv)
-    assert vec.metadata["autoreset_mode"] == sync.metadata["autoreset_mode"]
-    assert vec.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
-    assert vec.single_observation_space == sync.single_observation_space
-    assert vec.single_action_space == sync.single_action_space
-    assert_same(vec.reset(seed=seed), sync.reset(seed=seed), "reset")
-    rng = np.random.default_rng(seed)
-    ends = np.zeros(2, dtype=int)
-    for t in range(n_steps):
-        actions = rng.uniform(-1, 1, vec.action_space.shape).astype(np.float32)
-        out_v, out_s = vec.step(actions), sync.step(actions)
-        assert_same(out_v, out_s, f"step {t}")
-        ends += [int(np.sum(out_v[2])), int(np.sum(out_v[3]))]
-    return vec, sync, ends
-
-
 @pytest.mark.parametrize(
     ("env_id", "kwargs"),
     [
@@ -425,7 +405,9 @@ def _compare(env_id, num_envs, n_steps, seed, **kwargs):
     ],
 )
 def test_vector_env_matches_sync_vector_env(env_id, kwargs):
-    _, _, (terminations, truncations) = _compare(env_id, 4, 25, seed=5, **kwargs)
+    terminations, truncations = compare_with_sync(
+        env_id, ContinuumTrackVectorEnv, 4, 25, seed=5, **kwargs
+    )
     assert terminations > 0 or truncations > 0  # autoresets happened
     if "max_episode_steps" in kwargs:
         assert truncations > 0

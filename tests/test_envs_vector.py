@@ -5,37 +5,14 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from contirob_gym.envs import ENV_IDS, ContinuumFitVectorEnv, _core
 from contirob_gym.envs._testing import assert_same
-
-
-def _assert_same(a, b, what):
-    assert_same(a, b, what)
+from tests._vector_helpers import compare_with_sync
 
 
 def _compare(env_id, num_envs, n_steps, seed, **kwargs):
-    vec = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
-    sync = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync", **kwargs)
-    assert isinstance(vec.unwrapped, ContinuumFitVectorEnv)
-    assert isinstance(sync, SyncVectorEnv)
-    assert vec.metadata["autoreset_mode"] == sync.metadata["autoreset_mode"]
-    assert vec.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
-    assert vec.single_observation_space == sync.single_observation_space
-    assert vec.single_action_space == sync.single_action_space
-    _assert_same(vec.reset(seed=seed), sync.reset(seed=seed), "reset")
-    rng = np.random.default_rng(seed)
-    ends = np.zeros(2, dtype=int)
-    for t in range(n_steps):
-        actions = rng.uniform(-1, 1, vec.action_space.shape).astype(np.float32)
-        out_v, out_s = vec.step(actions), sync.step(actions)
-        for name, a, b in zip(
-            ("obs", "reward", "term", "trunc", "info"), out_v, out_s, strict=True
-        ):
-            _assert_same(a, b, f"step {t} {name}")
-        ends += [int(np.sum(out_v[2])), int(np.sum(out_v[3] & ~out_v[2]))]
-    return ends
+    return compare_with_sync(env_id, ContinuumFitVectorEnv, num_envs, n_steps, seed, **kwargs)
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
@@ -82,7 +59,7 @@ def test_bad_actions_change_nothing():
                 vec.step(bad)
             rejected_with_resets += bool(pending.any())
         actions = rng.uniform(-1, 1, (5, 6)).astype(np.float32)
-        _assert_same(vec.step(actions), twin.step(actions), f"step {t}")
+        assert_same(vec.step(actions), twin.step(actions), f"step {t}")
     assert rejected_with_resets >= 2
 
 
@@ -115,13 +92,13 @@ def test_reset_mask_and_per_env_targets():
         "ContinuumFitSynthetic-v0", vectorization_mode="vector_entry_point", **kwargs
     )
     sync = gym.make_vec("ContinuumFitSynthetic-v0", vectorization_mode="sync", **kwargs)
-    _assert_same(vec.reset(seed=0), sync.reset(seed=0), "reset")
+    assert_same(vec.reset(seed=0), sync.reset(seed=0), "reset")
     actions = np.full((4, 6), 0.5, np.float32)
-    _assert_same(vec.step(actions), sync.step(actions), "step")
+    assert_same(vec.step(actions), sync.step(actions), "step")
     mask = np.array([True, False, True, False])
     out_v = vec.reset(options={"reset_mask": mask.copy(), "target_index": 3})
     out_s = sync.reset(options={"reset_mask": mask.copy(), "target_index": 3})
-    _assert_same(out_v, out_s, "masked reset")
+    assert_same(out_v, out_s, "masked reset")
     assert list(out_v[1]["_target_index"]) == list(mask)
     _, info = vec.reset(options={"target_index": [0, 1, 2, 3]})
     assert list(info["target_index"]) == [0, 1, 2, 3]
@@ -187,7 +164,7 @@ def test_actions_of_any_real_dtype_and_layout():
     a = np.random.default_rng(0).uniform(-1, 1, (6, 3)).astype(np.float32)
     for actions in (a.T, a.T.astype(np.float16), a.T.tolist(), a.T.astype(">f4")):
         reference = np.asarray(actions, dtype=np.float64)  # every dtype converts exactly
-        _assert_same(vec.step(actions), twin.step(reference), str(np.asarray(actions).dtype))
+        assert_same(vec.step(actions), twin.step(reference), str(np.asarray(actions).dtype))
 
 
 _CACHED_ROLLOUT = """

@@ -1,4 +1,5 @@
-"""Every registered method, looped over the registry with tiny budgets (STYLE item 10)."""
+"""Every registered method, looped over the registry with tiny budgets, so that a new method is
+tested by registering it."""
 
 from __future__ import annotations
 
@@ -17,7 +18,6 @@ from contirob_gym.kinematics import JACOBIAN_COST
 from contirob_gym.tasks import get_task
 
 ROOT = Path(__file__).resolve().parent.parent
-get_method("random")  # fills the registry
 BLACK_BOX = sorted(n for n, m in REGISTRY.items() if m.cls.kind == "ask-tell")
 TINY = {
     "least-squares": {"n_starts": 2, "max_nfev": 60},
@@ -41,19 +41,12 @@ def spec_for(name: str, budget: int = 30, repeat: int = 0) -> TrialSpec:
     )  # fmt: skip
 
 
-def test_registry_has_the_issue_methods():
+def test_registry_holds_exactly_the_shipped_methods():
+    """The issue's methods are registered, and every registered name is a shipped method with its
+    config: tests register their own methods only for the duration of a test, never at import."""
     expected = {"random", "nsga2-paper", "nsga2", "cmaes", "nelder-mead",
                 "differential-evolution", "least-squares"}  # fmt: skip
     assert expected <= set(REGISTRY)
-    for name in expected:
-        assert (ROOT / "configs" / "methods" / f"{name}.yaml").exists()
-        data = yaml.safe_load((ROOT / "configs" / "methods" / f"{name}.yaml").read_text())
-        assert data["method"] == name
-
-
-def test_registry_holds_exactly_the_shipped_methods():
-    """Every registered name is a shipped method with its config: tests register their own
-    methods only for the duration of a test, never at import."""
     for name in REGISTRY:
         path = ROOT / "configs" / "methods" / f"{name}.yaml"
         assert path.exists(), name

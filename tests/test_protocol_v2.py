@@ -25,7 +25,6 @@ from contirob_gym.benchmark.protocol import (
 from contirob_gym.benchmark.runner import (
     TrialSpec,
     _drive_ask_tell,
-    _targets,
     plan_trials,
     run_trial,
 )
@@ -42,7 +41,7 @@ def _problem() -> ShapeFitProblem:
 
 
 def _spec(task: str, method: str, settings: dict, budget: int, index: int = 0, protocol=2):
-    shapes = _targets(task, "test", protocol)
+    shapes = get_task(task, protocol).targets("test")
     return TrialSpec(
         label=method, method=method, settings=settings, task=task, split="test",
         target_index=index, target_id=str(shapes.ids[index].item()), repeat=0, budget=budget,
