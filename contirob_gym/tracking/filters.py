@@ -63,6 +63,7 @@ windowed update that takes a precomputed Jacobian batch.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
@@ -71,6 +72,7 @@ import numpy as np
 from contirob_gym.datasets import FRAME_DT
 from contirob_gym.identification import identify
 from contirob_gym.kinematics import DEFAULT_SEGMENTS, JACOBIAN_COST, N_DIVISIONS
+from contirob_gym.tracking._filter_kernels import ekf_predict, ekf_update, window_step
 from contirob_gym.tracking.trackers import Tracker
 
 if TYPE_CHECKING:
@@ -165,6 +167,17 @@ class MeasurementModel:
         return res * weights, jac * weights[..., None]
 
 
+@functools.lru_cache(maxsize=32)
+def _learned_prior(dataset: str, robot: str, K: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mean (2K,) and precision ``Sigma^-1`` (2K, 2K) of the robot's train-optima prior."""
+    from contirob_gym.priors import learn_prior
+
+    prior = learn_prior(dataset, robot, K, "train")
+    mean, precision = np.array(prior.mean), np.linalg.inv(prior.covariance)
+    mean.flags.writeable = precision.flags.writeable = False
+    return mean, 0.5 * (precision + precision.T)
+
+
 def _reading(points: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
     """The reading with unsensed points (NaN or anything) replaced by 0."""
     if mask is None:
@@ -187,6 +200,8 @@ class _Tuned(Tracker):
         floor: float,
         noise: float | None,
         tuned: Mapping[str, Mapping[str, Mapping[str, float]]] | None,
+        strength: float = 0.0,
+        prior: str | None = None,
     ) -> None:
         super().__init__()
         self.q = _positive(q, "q")
@@ -205,23 +220,50 @@ class _Tuned(Tracker):
         for robot, variants in (tuned or {}).items():
             self.tuned[robot] = {}
             for sensing, values in variants.items():
-                bad = set(values) - {"q", "rho", "floor"}
+                bad = set(values) - set(TUNED_KEYS)
                 if bad:
                     raise ValueError(f"tuned[{robot}][{sensing}] has unknown keys {sorted(bad)}")
                 self.tuned[robot][sensing] = {
                     k: _positive(v, f"tuned[{robot}][{sensing}][{k}]") for k, v in values.items()
                 }
-        self._defaults = (self.q, self.rho, self.floor)
+        if prior is not None and not isinstance(prior, str):
+            raise ValueError(f"prior must be a dataset name (e.g. 'v1') or None, got {prior!r}")
+        if isinstance(strength, bool) or not isinstance(
+            strength, int | float | np.floating | np.integer
+        ) or not (np.isfinite(strength) and strength >= 0):  # fmt: skip
+            raise ValueError(f"strength must be a number >= 0, got {strength!r}")
+        self.prior_dataset = prior
+        self.strength = float(strength)
+        self.robot: str | None = None
+        self._defaults = (self.q, self.rho, self.floor, self.strength)
 
     def configure(self, robot: str, sensing: Sensing) -> None:
         """Take the noise of ``sensing`` (unless ``noise`` was set) and the tuned values of
         ``(robot, sensing.name)`` (else the constructor's)."""
-        self.q, self.rho, self.floor = self._defaults
+        self.q, self.rho, self.floor, self.strength = self._defaults
         values = self.tuned.get(robot, {}).get(sensing.name, {})
         self.q = values.get("q", self.q)
         self.rho = values.get("rho", self.rho)
         self.floor = values.get("floor", self.floor)
+        self.strength = values.get("strength", self.strength)
         self.noise = float(sensing.noise) if self.noise_setting is None else self.noise_setting
+        self.robot = robot
+
+    def _prior_terms(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(Lambda, Lambda mu)`` of the learned prior at this strength (``None``: no prior).
+
+        ``Lambda = strength * Sigma^-1`` with ``N(mu, Sigma)`` the prior of the robot's
+        ``train`` optima at ``K`` (:func:`contirob_gym.priors.learn_prior`, Ledoit-Wolf).
+        """
+        if self.prior_dataset is None or self.strength == 0.0:
+            return None
+        if self.robot is None:
+            raise ValueError(
+                f"{self.name}: a prior needs the robot: call configure(robot, sensing) first"
+            )
+        mean, precision = _learned_prior(self.prior_dataset, self.robot, self.K)
+        lam = self.strength * precision
+        return lam, lam @ mean
 
     def _first(self, points: np.ndarray, tcp: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
         """The first frame's fit by :func:`identify` (flat ``2K``), its evaluations counted."""
@@ -273,8 +315,10 @@ class IteratedEKF(_Tuned):
         noise: float | None = None,
         iterations: int = 1,
         tuned: Mapping[str, Mapping[str, Mapping[str, float]]] | None = None,
+        strength: float = 0.0,
+        prior: str | None = None,
     ) -> None:
-        super().__init__(q, rho, floor, noise, tuned)
+        super().__init__(q, rho, floor, noise, tuned, strength, prior)
         self.iterations = _count(iterations, "iterations", 1, 5)
         self._model: MeasurementModel | None = None
         self.x = np.zeros(0)
@@ -282,7 +326,8 @@ class IteratedEKF(_Tuned):
 
     @property
     def label(self) -> str:
-        return f"{self.name}(iterations={self.iterations})"
+        prior = "" if self.prior_dataset is None else ", prior"
+        return f"{self.name}(iterations={self.iterations}{prior})"
 
     def reset(self, length: float, K: int) -> None:
         super().reset(length, K)
@@ -298,6 +343,11 @@ class IteratedEKF(_Tuned):
         self.x = np.zeros(2 * n)
         self.P = np.zeros((2 * n, 2 * n))
         self._started = False
+        self._prior = self._prior_terms()
+        self._prior_arrays = (
+            (np.zeros((n, n)), np.zeros(n)) if self._prior is None else self._prior
+        )
+        self._identity, self._zeros = np.eye(2 * n), np.zeros((2 * n, 2 * n))
 
     def update(self, points: np.ndarray, tcp: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
         model = self._model
@@ -307,28 +357,20 @@ class IteratedEKF(_Tuned):
         t = np.asarray(tcp, dtype=np.float64)[None]
         w = model.weights(mask)[None]
         self.evaluations = 0
-        if not self._started:
+        if not self._started:  # predict from the first frame's fit, zero rates, P0
             self._started = True
-            x_bar = np.concatenate([self._first(points, tcp, mask), np.zeros(n)])
-            p_bar = np.diag(np.r_[np.full(n, COEFF_STD0**2), np.full(n, RATE_STD0**2)])
+            self.x = np.concatenate([self._first(points, tcp, mask), np.zeros(n)])
+            self.P = np.diag(np.r_[np.full(n, COEFF_STD0**2), np.full(n, RATE_STD0**2)])
+            F, Q = self._identity, self._zeros
         else:
-            x_bar = self.F @ self.x
-            p_bar = self.F @ self.P @ self.F.T + self.Q
-        info = np.linalg.inv(p_bar)
-        info_x = info @ x_bar
-        x = x_bar
-        a = info
+            F, Q = self.F, self.Q
+        # the learned prior enters as the pseudo-observation c ~ N(mu, Sigma / strength)
+        x, info, info_x = ekf_predict(self.x, self.P, F, Q, *self._prior_arrays)
         for _ in range(self.iterations):
             r, jac = model(x[:n], q, t, w)
-            r, jac = r[0], jac[0]
-            a = info.copy()
-            a[:n, :n] += jac.T @ jac
-            b = info_x.copy()
-            b[:n] += jac.T @ (jac @ x[:n] - r)
-            x = np.linalg.solve(a, b)
+            x, self.P = ekf_update(info, info_x, x, jac[0], r[0])
             self.evaluations += JACOBIAN_COST
         self.x = x
-        self.P = np.linalg.inv(a)
         return x[:n].reshape(2, self.K).copy()
 
 
@@ -376,8 +418,10 @@ def solve_window(
     density: np.ndarray,
     iterations: int,
     prior: tuple[np.ndarray, np.ndarray] | None = None,
+    shift: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Gauss-Newton on a window: ``min 0.5 sum_k ||r_w(c_k)||^2 + 0.5 ||D_w c + D_p p||^2``.
+    """Gauss-Newton on a window: ``min 0.5 sum_k ||r_w(c_k)||^2 + 0.5 ||D_w c + D_p p||^2``
+    (plus, with a learned prior, ``0.5 sum_k (c_k - mu)^T Lambda (c_k - mu)``).
 
     Parameters
     ----------
@@ -397,7 +441,9 @@ def solve_window(
         Gauss-Newton steps, each one batched kernel call of the window.
     prior : tuple of ndarray, optional
         ``(D_w^T D_w, D_w^T D_p)`` of :func:`window_prior` for these sizes (a cache; computed
-        when omitted).
+        when omitted), ``D_w^T D_w`` plus ``I (x) Lambda`` with a learned prior.
+    shift : ndarray, shape (n * 2K,), optional
+        ``(I (x) Lambda) mu`` of the learned prior (its gradient's constant term).
 
     Returns
     -------
@@ -410,21 +456,13 @@ def solve_window(
         prior = (d_w.T @ d_w, d_w.T @ d_p)
     prior_h, cross = prior
     prior_g = cross @ past.reshape(-1) if past.size else np.zeros(n * m)
-    x = x.copy()
-    # flat indices of the diagonal blocks of the (n m, n m) Hessian, frame-major
-    blocks = (
-        np.arange(n)[:, None, None] * (n * m * m + m)
-        + np.arange(m)[None, :, None] * (n * m)
-        + np.arange(m)[None, None, :]
-    ).reshape(-1)
+    if shift is not None:
+        prior_g = prior_g - shift
+    x = np.ascontiguousarray(x, dtype=np.float64)
     for _ in range(iterations):
         r, jac = model(x, points, tcp, weights)
-        jac_t = jac.transpose(0, 2, 1)
-        h = prior_h.copy()
-        h.reshape(-1)[blocks] += np.matmul(jac_t, jac).reshape(-1)
-        h.reshape(-1)[:: n * m + 1] *= 1.0 + DAMPING  # a step damping: the optimum is unchanged
-        g = prior_h @ x.reshape(-1) + prior_g + np.matmul(jac_t, r[..., None]).reshape(-1)
-        x = x - np.linalg.solve(h, g).reshape(n, m)
+        # DAMPING scales the Hessian's diagonal: a step damping, the optimum is unchanged
+        x = window_step(x, jac, r, prior_h, prior_g, DAMPING)
     return x
 
 
@@ -463,15 +501,18 @@ class FixedLagSmoother(_Tuned):
         floor: float = 1e-3,
         noise: float | None = None,
         tuned: Mapping[str, Mapping[str, Mapping[str, float]]] | None = None,
+        strength: float = 0.0,
+        prior: str | None = None,
     ) -> None:
-        super().__init__(q, rho, floor, noise, tuned)
+        super().__init__(q, rho, floor, noise, tuned, strength, prior)
         self.window = _count(window, "window", 2, MAX_WINDOW)
         self.iterations = _count(iterations, "iterations", 1, 5)
         self._model: MeasurementModel | None = None
 
     @property
     def label(self) -> str:
-        return f"{self.name}(window={self.window}, iterations={self.iterations})"
+        prior = "" if self.prior_dataset is None else ", prior"
+        return f"{self.name}(window={self.window}, iterations={self.iterations}{prior})"
 
     def reset(self, length: float, K: int) -> None:
         super().reset(length, K)
@@ -484,6 +525,7 @@ class FixedLagSmoother(_Tuned):
         self.points = np.zeros((0, N_DIVISIONS, 3))
         self.tcp = np.zeros((0, 3))
         self.w = np.zeros((0, N_ROWS))
+        self._prior = self._prior_terms()
 
     def update(self, points: np.ndarray, tcp: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
         model = self._model
@@ -507,17 +549,29 @@ class FixedLagSmoother(_Tuned):
         key = (self.past.shape[0], self.x.shape[0])
         if key not in self._priors:
             d_w, d_p = window_prior(*key, self.density)
-            self._priors[key] = (d_w.T @ d_w, d_w.T @ d_p)
+            h, cross = d_w.T @ d_w, d_w.T @ d_p
+            if self._prior is not None:  # the learned prior on every frame of the window
+                h = h + np.kron(np.eye(key[1]), self._prior[0])
+            self._priors[key] = (h, cross)
         self.x = solve_window(
             model, self.x, self.points, self.tcp, self.w, self.past, self.density,
             self.iterations, self._priors[key],
+            None if self._prior is None else np.tile(self._prior[1], key[1]),
         )  # fmt: skip
         self.evaluations += self.iterations * JACOBIAN_COST * self.x.shape[0]
         return self.x[-1].reshape(2, self.K).copy()
 
 
-#: The tuning search space: (low, high) of a log-uniform draw per setting.
-TUNED_SPACE = {"q": (1e-1, 1e4), "rho": (0.2, 2.0), "floor": (1e-5, 1e-2)}
+#: The tuning search space: (low, high) of a log-uniform draw per setting (``strength`` only
+#: for a tracker with a learned prior).
+TUNED_SPACE = {
+    "q": (1e-1, 1e4), "rho": (0.2, 2.0), "floor": (1e-5, 1e-2), "strength": (1e-4, 1e1),
+}  # fmt: skip
+#: Keys a ``tuned`` mapping may set.
+TUNED_KEYS = tuple(TUNED_SPACE)
+#: Tuning objectives: the mean RMS backbone error [mm], or the share of frames not solved
+#: (ties broken by the RMS error, 1e-6 per mm).
+OBJECTIVES = ("rms", "unsolved")
 
 
 def tune(
@@ -530,19 +584,23 @@ def tune(
     seed: int = 0,
     n_trajectories: int = 6,
     dataset: str = "v1",
+    objective: str = "rms",
     **settings: Any,
 ) -> dict[str, float]:
-    """Process noise and floor of a filter tuned on ``robot``'s ``train`` trajectories.
+    """Process noise, floor (and prior strength) of a filter tuned on ``robot``'s ``train``
+    trajectories.
 
     A seeded Optuna TPE search (``trials`` trials, sampler seeded from
-    ``SeedSequence([seed, crc32(name/robot/sensing)])``) over :data:`TUNED_SPACE` minimising
-    the mean RMS backbone error of the tracker (``name`` with ``settings``) under ``sensing``
-    on the first ``n_trajectories`` train trajectories (never ``val`` or ``test``).
+    ``SeedSequence([seed, crc32(name/robot/sensing)])``) over :data:`TUNED_SPACE` (``strength``
+    only when ``settings`` give a ``prior``) minimising ``objective`` (:data:`OBJECTIVES`) of
+    the tracker (``name`` with ``settings``) under ``sensing`` on the first ``n_trajectories``
+    train trajectories (never ``val`` or ``test``; :func:`score_tuned` reports val).
 
     Returns
     -------
     dict
-        ``{"q": .., "rho": .., "floor": .., "rms_mm": ..}``: the best trial's values and score.
+        ``{"q": .., "rho": .., "floor": .., ["strength": ..,] "rms_mm": .., "solved": ..}``:
+        the best trial's values and its train scores.
     """
     import zlib
 
@@ -555,22 +613,56 @@ def tune(
 
     if sensing not in SENSING:
         raise ValueError(f"unknown sensing {sensing!r}; valid: {list(SENSING)}")
+    if objective not in OBJECTIVES:
+        raise ValueError(f"unknown objective {objective!r}; valid: {list(OBJECTIVES)}")
     full = datasets.load_trajectories(dataset, "train", robot)
     subset = _first_trajectories(full, n_trajectories)
     key = zlib.crc32(f"{name}/{robot}/{sensing}".encode())
     sampler_seed = int(np.random.SeedSequence([seed, key]).generate_state(1)[0])
+    space = {k: v for k, v in TUNED_SPACE.items() if k != "strength" or settings.get("prior")}
 
-    def objective(trial: optuna.Trial) -> float:
-        values = {k: trial.suggest_float(k, *span, log=True) for k, span in TUNED_SPACE.items()}
+    def run(trial: optuna.Trial) -> float:
+        values = {k: trial.suggest_float(k, *span, log=True) for k, span in space.items()}
         tracker = make_tracker(name, noise=None, **values, **settings)
         tracker.configure(robot, SENSING[sensing])
-        rms = score_frames(track(tracker, subset, K, sensing), subset.length).mean_rms_mm
-        return rms if np.isfinite(rms) else 1e9
+        s = score_frames(track(tracker, subset, K, sensing), subset.length)
+        trial.set_user_attr("rms_mm", s.mean_rms_mm)
+        trial.set_user_attr("solved", s.solved)
+        if not np.isfinite(s.mean_rms_mm):
+            return 1e9
+        return s.mean_rms_mm if objective == "rms" else 1.0 - s.solved + 1e-6 * s.mean_rms_mm
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(sampler=optuna.samplers.TPESampler(seed=sampler_seed))
-    study.optimize(objective, n_trials=trials)
-    return {**study.best_params, "rms_mm": float(study.best_value)}
+    study.optimize(run, n_trials=trials)
+    best = study.best_trial
+    return {**best.params, "rms_mm": best.user_attrs["rms_mm"], "solved": best.user_attrs["solved"]}
+
+
+def score_tuned(
+    name: str,
+    robot: str,
+    K: int,
+    sensing: str,
+    values: Mapping[str, float],
+    *,
+    split: str = "val",
+    dataset: str = "v1",
+    **settings: Any,
+) -> Any:
+    """:class:`~contirob_gym.tracking.metrics.TrackingScores` of a filter with tuned
+    ``values`` on every trajectory of ``split`` (``val`` to report a tuning; ``test`` only to
+    report, never to choose)."""
+    from contirob_gym import datasets
+    from contirob_gym.tracking.metrics import score_frames
+    from contirob_gym.tracking.run import SENSING, track
+    from contirob_gym.tracking.trackers import make_tracker
+
+    values = {k: v for k, v in values.items() if k in TUNED_KEYS}
+    trajectories = datasets.load_trajectories(dataset, split, robot)
+    tracker = make_tracker(name, noise=None, **values, **settings)
+    tracker.configure(robot, SENSING[sensing])
+    return score_frames(track(tracker, trajectories, K, sensing), trajectories.length)
 
 
 _OPTIMUM_FIELDS = ("fitness", "mse1", "mse2", "coeffs", "hits", "starts")
@@ -593,15 +685,25 @@ def _first_trajectories(trajectories: Any, n: int) -> Any:
     )  # fmt: skip
 
 
+def _setting(value: str) -> int | str:
+    try:
+        return int(value)
+    except ValueError:
+        return value
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m contirob_gym.tracking.filters``: tune the filters of a tracking config.
 
-    For every robot and sensing of the config (``--config``, default ``v1-filters``) and each
-    ``--tracker`` (``ekf`` or ``fixed-lag``, with the settings given as ``key=value``), runs
-    :func:`tune` and writes the ``tuned`` mappings as JSON (``--out``).
+    For every robot (``--robot``: only these) and sensing of the config (``--config``, default
+    ``v1-filters``) and each ``--tracker`` (``ekf`` or ``fixed-lag``, with the settings given as
+    ``key=value``, e.g. ``ekf:iterations=1,prior=v1``), runs :func:`tune` on train, scores the
+    best values on val (:func:`score_tuned`) and writes the ``tuned`` mappings with both scores
+    and the wall time as JSON (``--out``).
     """
     import argparse
     import json
+    import time
     from pathlib import Path
 
     from contirob_gym._config_io import resolve_config
@@ -610,9 +712,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m contirob_gym.tracking.filters")
     parser.add_argument("--config", default="v1-filters")
     parser.add_argument("--tracker", action="append", required=True,
-                        help="NAME[:key=value,...], e.g. fixed-lag:window=8")  # fmt: skip
+                        help="NAME[:key=value,...], e.g. fixed-lag:window=8,prior=v1")  # fmt: skip
+    parser.add_argument("--robot", action="append", help="tune only these robots")
     parser.add_argument("--trials", type=int, default=25)
     parser.add_argument("--trajectories", type=int, default=6)
+    parser.add_argument("--objective", choices=OBJECTIVES, default="rms")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
@@ -620,13 +724,20 @@ def main(argv: list[str] | None = None) -> int:
     out: dict[str, Any] = {}
     for spec in args.tracker:
         name, _, rest = spec.partition(":")
-        settings = {k: int(v) for k, v in (kv.split("=") for kv in rest.split(",") if kv)}
+        settings = {k: _setting(v) for k, v in (kv.split("=") for kv in rest.split(",") if kv)}
         tuned: dict[str, dict[str, dict[str, float]]] = {}
         for robot, K in config.robots.items():
+            if args.robot and robot not in args.robot:
+                continue
             for sensing in config.sensing:
+                start = time.perf_counter()
                 best = tune(name, robot, K, sensing, trials=args.trials, seed=args.seed,
                             n_trajectories=args.trajectories, dataset=config.dataset,
-                            **settings)  # fmt: skip
+                            objective=args.objective, **settings)  # fmt: skip
+                val = score_tuned(name, robot, K, sensing, best, split="val",
+                                  dataset=config.dataset, **settings)  # fmt: skip
+                best.update(val_rms_mm=val.mean_rms_mm, val_solved=val.solved,
+                            wall_s=time.perf_counter() - start)  # fmt: skip
                 print(name, settings, robot, sensing, best, flush=True)
                 tuned.setdefault(robot, {})[sensing] = best
         out[spec] = tuned

@@ -10,7 +10,9 @@
   trajectory's first solved frame, the share that are solved;
 - gap to the optimum: median of ``fitness / reference optimum`` over the frames;
 - cost: evaluations per frame (mean), wall time per update (mean and 99th percentile, in
-  microseconds) and the share of one core it takes at the 50 Hz frame rate (mean wall time x 50).
+  microseconds) and the share of one core it takes at the 50 Hz frame rate (mean wall time x 50);
+  where recorded, the same of the CPU time per update (``time.process_time``), which other
+  processes loading the machine do not inflate.
 """
 
 from __future__ import annotations
@@ -52,6 +54,9 @@ class TrackingScores:
     wall_mean_us: float
     wall_p99_us: float
     core_share: float
+    cpu_mean_us: float = float("nan")
+    cpu_p99_us: float = float("nan")
+    cpu_core_share: float = float("nan")
 
 
 def score_frames(records: FrameRecords, length: float) -> TrackingScores:
@@ -89,7 +94,18 @@ def score_frames(records: FrameRecords, length: float) -> TrackingScores:
         wall_mean_us=float(np.mean(records.wall) * 1e6),
         wall_p99_us=float(np.quantile(records.wall, 0.99) * 1e6),
         core_share=float(np.mean(records.wall) * FRAME_RATE),
+        **_cpu(records.cpu),
     )
+
+
+def _cpu(cpu: np.ndarray | None) -> dict[str, float]:
+    if cpu is None:
+        return {}
+    return {
+        "cpu_mean_us": float(np.mean(cpu) * 1e6),
+        "cpu_p99_us": float(np.quantile(cpu, 0.99) * 1e6),
+        "cpu_core_share": float(np.mean(cpu) * FRAME_RATE),
+    }
 
 
 def _lengths(records: FrameRecords) -> list[int]:

@@ -178,21 +178,23 @@ def track_policy(
     mse1 = np.zeros((n, t))
     mse2 = np.zeros((n, t))
     wall = np.zeros((n, t))
+    cpu = np.zeros((n, t))
     with torch_threads(1):
         model = PPO.load(model_path, device="cpu")
         env = ContinuumTrackEnv(trajectories=trajectories, K=K, **_env_kwargs(sensing))
         for i in range(n):
             obs, _ = env.reset(seed=i, options={"trajectory": i})
             for k in range(t):
-                start = time.perf_counter()
+                start, start_cpu = time.perf_counter(), time.process_time()
                 action, _ = model.predict(obs, deterministic=True)
                 obs, _, _, _, info = env.step(action)
+                cpu[i, k] = time.process_time() - start_cpu
                 wall[i, k] = time.perf_counter() - start
                 coeffs[i, k] = np.reshape(info["coeffs"], (2, K))
                 fitness[i, k], mse1[i, k], mse2[i, k] = info["fitness"], info["mse1"], info["mse2"]
         env.close()
     evals = np.ones((n, t), dtype=np.int64)
-    return frame_records(trajectories, K, coeffs, fitness, mse1, mse2, evals, wall)
+    return frame_records(trajectories, K, coeffs, fitness, mse1, mse2, evals, wall, cpu)
 
 
 def main(argv: list[str] | None = None, prog: str = "contirob train ppo-track") -> int:

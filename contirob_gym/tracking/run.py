@@ -95,6 +95,10 @@ class FrameRecords:
         True where the tip's motion reverses (:func:`reversals`).
     coeffs : ndarray, shape (F, 2, K), or None
         The tracker's coefficients (``None`` for records read back from a raw file).
+    cpu : ndarray, shape (F,), or None
+        CPU time of the process during the tracker's update [s] (``time.process_time``: every
+        thread of the process, not the time other processes take from the machine), ``None``
+        where not recorded (raw files of version 1).
     """
 
     trajectory: np.ndarray
@@ -108,6 +112,7 @@ class FrameRecords:
     wall: np.ndarray
     reversal: np.ndarray
     coeffs: np.ndarray | None = None
+    cpu: np.ndarray | None = None
 
 
 def sensed_frames(
@@ -211,17 +216,21 @@ def track(
     coeffs = np.zeros((n, t, 2, K))
     evals = np.zeros((n, t), dtype=np.int64)
     wall = np.zeros((n, t))
+    cpu = np.zeros((n, t))
     for i in tqdm(range(n), desc=tracker.label, disable=not progress, unit="trajectory"):
         sensed = sensed_frames(trajectories, i, sensing)
         tcp = np.asarray(trajectories.tcp[i], dtype=np.float64)
         tracker.reset(trajectories.length, K)
         for k in range(t):
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             coeffs[i, k] = tracker.update(sensed[k], tcp[k], mask)
+            cpu[i, k] = time.process_time() - start_cpu
             wall[i, k] = time.perf_counter() - start
             evals[i, k] = tracker.evaluations
     ev = evaluate(coeffs, trajectories.division_points, trajectories.tcp, trajectories.length, K=K)
-    return frame_records(trajectories, K, coeffs, ev.mse1 + ev.mse2, ev.mse1, ev.mse2, evals, wall)
+    return frame_records(
+        trajectories, K, coeffs, ev.mse1 + ev.mse2, ev.mse1, ev.mse2, evals, wall, cpu
+    )
 
 
 def frame_records(
@@ -233,6 +242,7 @@ def frame_records(
     mse2: np.ndarray,
     evals: np.ndarray,
     wall: np.ndarray,
+    cpu: np.ndarray | None = None,
 ) -> FrameRecords:
     """:class:`FrameRecords` of per-frame results shaped ``(n, T, ...)`` on ``trajectories``
     (the frame bookkeeping, the optima at ``K`` and the tip reversals added)."""
@@ -251,4 +261,5 @@ def frame_records(
         wall=np.reshape(wall, -1),
         reversal=np.concatenate([reversals(tip) for tip in tips]),
         coeffs=np.reshape(coeffs, (n * t, 2, K)),
+        cpu=None if cpu is None else np.reshape(cpu, -1),
     )
