@@ -44,6 +44,7 @@ may not; driving them on the reading alone needs an env that takes a target as d
 
 from __future__ import annotations
 
+import importlib
 import json
 import multiprocessing
 import os
@@ -205,10 +206,23 @@ def guarded_paths() -> tuple[Path, ...]:
 
 #: Audit events refused outright in an isolated worker (loading native code, starting programs,
 #: making links that could alias a guarded file, opening a database).
-REFUSED_EVENTS = frozenset(("ctypes.dlopen", "ctypes.dlsym", "ctypes.dlsym/handle",
-                            "os.system", "os.exec", "os.posix_spawn", "os.spawn",
-                            "subprocess.Popen", "pty.spawn", "os.symlink", "os.link",
-                            "sqlite3.connect", "sqlite3.connect/handle"))  # fmt: skip
+REFUSED_EVENTS = frozenset(
+    (
+        "ctypes.dlopen",
+        "ctypes.dlsym",
+        "ctypes.dlsym/handle",
+        "os.system",
+        "os.exec",
+        "os.posix_spawn",
+        "os.spawn",
+        "subprocess.Popen",
+        "pty.spawn",
+        "os.symlink",
+        "os.link",
+        "sqlite3.connect",
+        "sqlite3.connect/handle",
+    )
+)
 
 
 def _refused_path(path: str, folders: tuple[str, ...], own: str) -> str | None:
@@ -309,9 +323,11 @@ class _Worker:
 
     def __init__(self, conn: Connection, init: dict[str, Any]) -> None:
         from contirob_gym.benchmark.problem import SearchSpace
-        from contirob_gym.benchmark.protocol import get_method
+        from contirob_gym.benchmark.protocol import REGISTRY, get_method
 
         self.conn = conn
+        if init["method"] not in REGISTRY:  # registered outside the package (a plug-in, a test)
+            importlib.import_module(init["module"])
         info = get_method(init["method"])
         self.information = info.information
         space = SearchSpace(init["lower"], init["upper"])
@@ -372,16 +388,34 @@ class _Worker:
             opt.close()
 
 
+def _release_forkserver() -> None:
+    """Close this worker's copy of the forkserver's "alive" pipe.
+
+    The forkserver exits when every holder of that pipe's write end is gone, and it hands a copy
+    to each process it forks. A worker holding it would keep the server alive after the trial's
+    parent died, and the server's death is what kills the worker (its parent-death signal).
+    """
+    from multiprocessing import forkserver
+
+    server = forkserver._forkserver
+    fd = getattr(server, "_forkserver_alive_fd", None)
+    if fd is not None:
+        os.close(fd)
+        setattr(server, "_forkserver_alive_fd", None)  # noqa: B010  (private, untyped)
+
+
 def _worker_main(conn: Connection) -> None:
     """Entry point of an isolated worker (a fork of the forkserver)."""
     from contirob_gym import datasets
     from contirob_gym.benchmark.executors import die_with_parent
 
+    _release_forkserver()
     die_with_parent(os.getppid())  # the forkserver, which exits when the trial's parent does
     try:
         init = _recv(conn)
+        if datasets._cache:
+            raise IsolationError("the worker started with dataset arrays in its cache")
         datasets.ISOLATED_READ = _supplied_reader(init.pop("train", None) or {})
-        datasets.clear_cache()
         install_guard()
         worker = _Worker(conn, init)
         worker.run()
@@ -458,7 +492,7 @@ def _receive(conn: Connection, proc: Any, deadline: float, limit: float) -> dict
                 raise IsolationError(
                     f"isolated worker died (exit code {proc.exitcode}) before it finished"
                 ) from None
-            except OSError as exc:  # a frame over MAX_MESSAGE_BYTES
+            except (OSError, ChannelError) as exc:  # not a frame, or one over MAX_MESSAGE_BYTES
                 raise ChannelError(f"isolated worker broke the channel protocol: {exc}") from None
         if not proc.is_alive():
             proc.join(JOIN_S)
@@ -486,6 +520,7 @@ def _drive(spec: TrialSpec, info: MethodInfo, counted: CountedProblem, limit: fl
     init: dict[str, Any] = {
         "op": "init",
         "method": spec.method,
+        "module": info.cls.__module__,
         "settings": dict(spec.settings),
         "lower": problem.space.lower,
         "upper": problem.space.upper,
@@ -496,13 +531,17 @@ def _drive(spec: TrialSpec, info: MethodInfo, counted: CountedProblem, limit: fl
         "train": _train_supply(spec, info),
     }
     if info.amortised:  # the reading, never the truth (on a noisy task, problem is the reading)
-        init["target"] = {"points": problem.ideal_points, "tcp": problem.ideal_tcp,
-                          "length": problem.length}  # fmt: skip
+        init["target"] = {
+            "points": problem.ideal_points,
+            "tcp": problem.ideal_tcp,
+            "length": problem.length,
+        }
     name = info.cls.__name__
     ctx = worker_context()
     parent_conn, child_conn = ctx.Pipe(duplex=True)
-    proc = ctx.Process(target=_worker_main, args=(child_conn,), daemon=True,
-                       name=f"contirob-trial-{spec.method}")  # fmt: skip
+    proc = ctx.Process(
+        target=_worker_main, args=(child_conn,), daemon=True, name=f"contirob-trial-{spec.method}"
+    )
     proc.start()
     child_conn.close()
     deadline = time.monotonic() + limit
@@ -523,8 +562,10 @@ def _drive(spec: TrialSpec, info: MethodInfo, counted: CountedProblem, limit: fl
                     _send(parent_conn, {"op": "stop"})
                 else:
                     fields = _feedback_fields(served[1], info.information, jac)
-                    _send(parent_conn, {"op": "feedback", "fields": fields,
-                                        "exhausted": counted.exhausted})  # fmt: skip
+                    _send(
+                        parent_conn,
+                        {"op": "feedback", "fields": fields, "exhausted": counted.exhausted},
+                    )
             elif op == "population":
                 PX = _checked_array(msg, "X", 2)
                 PF = _checked_array(msg, "F", 2, allow_none=True)
@@ -569,12 +610,12 @@ def run_isolated(spec: TrialSpec, wall_limit: float | None = None) -> TrialResul
     try:
         problem, optimum, truth = make_problem(spec)
         info = get_method(spec.method)
-        info.settings_cls(**spec.settings)  # a bad setting fails here, in the parent
         if info.cls.kind == "policy":
             raise IsolationError(
                 f"{spec.method!r} is a policy method (kind 'policy'); protocol 3's isolated "
                 "workers do not drive policies yet: their env reads its targets from the dataset"
             )
+        info.settings_cls(**spec.settings)  # a bad setting fails here, in the parent
         counted = CountedProblem(problem, spec.budget, truth=truth)
         start = time.perf_counter()
         _drive(spec, info, counted, limit)
