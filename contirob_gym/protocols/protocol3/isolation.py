@@ -119,7 +119,7 @@ def encode(message: dict[str, Any]) -> bytes:
         if isinstance(v, np.ndarray):
             if v.dtype.name not in CHANNEL_DTYPES:
                 raise ChannelError(f"the channel carries {CHANNEL_DTYPES} arrays, not {v.dtype}")
-            a = np.ascontiguousarray(v)
+            a = v if v.flags.c_contiguous else v.copy(order="C")  # (ascontiguousarray: ndim >= 1)
             buffers.append(a.tobytes())
             return {"__array__": len(buffers) - 1, "dtype": a.dtype.name, "shape": list(a.shape)}
         if isinstance(v, dict):
@@ -166,7 +166,7 @@ def decode(frame: bytes) -> dict[str, Any]:
                 size = int(np.prod(shape, dtype=np.int64)) * np.dtype(dtype).itemsize
                 if offset + size > len(body):
                     raise ChannelError("array data runs past the end of the frame")
-                arr = np.frombuffer(body[offset : offset + size], dtype=dtype).reshape(shape)
+                arr = np.frombuffer(body[offset : offset + size], dtype=dtype).reshape(tuple(shape))
                 offset += size
                 return arr.copy()
             return {k: walk(x) for k, x in v.items()}
