@@ -13,7 +13,13 @@ in benchmark protocol 2 (a Jacobian costs :data:`~contirob_gym.kinematics.JACOBI
   a sensing variant and records every frame, scored against the noise-free truth;
 - :mod:`contirob_gym.tracking.metrics`: the tracking metrics (per-frame fitness and RMS error in
   mm, share of frames solved, frames until first solved, lock through direction changes, wall
-  time per update).
+  and CPU time per update);
+- :mod:`contirob_gym.tracking.filters`: the temporal filters (iterated EKF, fixed-lag smoother)
+  with the learned prior, and their tuning on train;
+- :mod:`contirob_gym.tracking.floor`: the estimation floor of a sensing variant (Cramer-Rao
+  bounds: constrained, Bayesian with the learned prior, posterior under the filters' model);
+- :mod:`contirob_gym.tracking.board`: ``contirob track``, the leaderboards (version 1
+  ``leaderboards/tracking.md``, version 2 ``leaderboards/tracking-v2.md``).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Compiled linear algebra of the iterated EKF (:class:`~contirob_gym.tracking.filters.IteratedEKF`).
+"""Compiled linear algebra of the temporal filters (:mod:`contirob_gym.tracking.filters`).
 
 The filter's per-frame matrices are small (``4K <= 20`` states), so numpy's per-call dispatch
 costs more than the arithmetic; these two kernels do a frame's prediction and one Gauss-Newton

@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None, prog: str = "contirob bench track") -> i
     parser.add_argument("--robot", action="append", choices=sorted(ROBOTS),
                         help="only these robots (default all)")  # fmt: skip
     parser.add_argument("--trajectories", type=int, default=None,
-                        help="only the first N trajectories of each robot (default all)")  # fmt: skip
+                        help="only the first N trajectories of each robot")  # fmt: skip
     parser.add_argument("--filters", action="store_true",
                         help="also time the temporal filters (ekf, fixed-lag) of "
                         "configs/tracking/v2.yaml, noisy and sparse")  # fmt: skip

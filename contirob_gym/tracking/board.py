@@ -195,9 +195,7 @@ def _floor_rows(
         values = entry.get("tuned", {}).get(robot, {}).get(sensing)
         if bound == "pcrb" and values is None:
             continue
-        mse1, mse2 = floor_records(
-            trajectories, K, SENSING[sensing], bound, config.dataset, values
-        )
+        mse1, mse2 = floor_records(trajectories, K, SENSING[sensing], bound, config.dataset, values)
         nan = np.full((n, t), np.nan)
         rec = frame_records(
             trajectories, K, np.zeros((n, t, 2, K)), mse1 + mse2, mse1, mse2,
@@ -363,14 +361,12 @@ def _rounded_scores(s: TrackingScores) -> TrackingScores:
 
     from contirob_gym.leaderboard.precision import rounded
 
-    return dataclasses.replace(
-        s,
-        **{
-            f.name: rounded(getattr(s, f.name))
-            for f in dataclasses.fields(s)
-            if isinstance(getattr(s, f.name), float)
-        },
-    )
+    values: dict[str, Any] = {
+        f.name: rounded(getattr(s, f.name))
+        for f in dataclasses.fields(s)
+        if isinstance(getattr(s, f.name), float)
+    }
+    return dataclasses.replace(s, **values)
 
 
 def _us(mean: float, p99: float) -> str:

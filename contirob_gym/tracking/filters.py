@@ -344,9 +344,7 @@ class IteratedEKF(_Tuned):
         self.P = np.zeros((2 * n, 2 * n))
         self._started = False
         self._prior = self._prior_terms()
-        self._prior_arrays = (
-            (np.zeros((n, n)), np.zeros(n)) if self._prior is None else self._prior
-        )
+        self._prior_arrays = (np.zeros((n, n)), np.zeros(n)) if self._prior is None else self._prior
         self._identity, self._zeros = np.eye(2 * n), np.zeros((2 * n, 2 * n))
 
     def update(self, points: np.ndarray, tcp: np.ndarray, mask: np.ndarray | None) -> np.ndarray:

@@ -294,7 +294,9 @@ def floor_records(
             "frc,fcd,frd->f", j_tcp, cov, j_tcp
         )
         return mse1.reshape(shape), mse2.reshape(shape)
-    out = np.array([frame_floor(jac[i], res[i], sensing, bound, precision) for i in range(len(res))])
+    out = np.array(
+        [frame_floor(jac[i], res[i], sensing, bound, precision) for i in range(len(res))]
+    )
     return out[:, 0].reshape(shape), out[:, 1].reshape(shape)
 
 
