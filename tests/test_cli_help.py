@@ -173,3 +173,10 @@ def test_old_spellings_still_work_and_warn(capsys):
     assert "--repeats must be >= 1" in err
     text = _help(("bench", "env"), capsys)
     assert "--repeats" in text and "--rounds" not in text
+
+
+def test_robot_names_are_the_datasets():
+    from contirob_gym import datasets
+    from contirob_gym._cli_text import ROBOT_NAMES
+
+    assert ROBOT_NAMES == datasets.ROBOTS
