@@ -45,6 +45,16 @@ Process model. Each coefficient ``c_j`` of mode ``i = j mod K`` is a white-noise
 The smoother's prior is the same process written over positions only: the second difference
 ``c_k - 2 c_{k-1} + c_{k-2} ~ N(0, diag(q_j) dt^3)`` for every three consecutive frames.
 
+Learned prior (``prior="v1"``, ``strength > 0``). The Gaussian ``N(mu, Sigma)`` of the robot's
+``train`` reference optima (:func:`contirob_gym.priors.learn_prior`, Ledoit-Wolf shrinkage)
+enters every frame as the pseudo-observation ``c_k ~ N(mu, Sigma / strength)``: the EKF adds
+``Lambda = strength Sigma^-1`` to the coefficient block of its predicted information and
+``Lambda mu`` to its information vector before the update, the smoother adds
+``(c_k - mu)^T Lambda (c_k - mu) / 2`` per window frame. It regularises the directions the
+readings leave weak (sparse sensing on two segments: 3 points and the tip tangent for 10
+coefficients) and shrinks the noise-driven higher modes (noisy sensing). ``strength`` is tuned
+with the process noise on train (:func:`tune`).
+
 Why an iterated EKF and not an unscented filter: the analytic Jacobian is at hand and, as the
 compiled kernel runs a single shape across all SIMD lanes, a Jacobian of one shape costs what
 a residual evaluation does, while an unscented update needs ``2 n + 1 = 25`` (K = 3) to 41
@@ -54,11 +64,15 @@ but strongly so across a fast step of the set-point, where Gauss-Newton relinear
 (the iterated update is the Gauss-Newton solution of the MAP problem of the frame) does better
 than a fixed sigma-point spread.
 
-Why plain numpy for the smoother (not gtsam or filterpy): the window problem is a small dense
+Why no filtering library (not gtsam or filterpy): the window problem is a small dense
 least-squares problem (``window x 2K <= 160`` unknowns) whose data blocks come from one batched
 kernel call of the whole window (up to 16 frames cost one call); a factor-graph library would
 add per-factor Python overhead beyond the 0.2 ms budget, and filterpy has no iterated or
-windowed update that takes a precomputed Jacobian batch.
+windowed update that takes a precomputed Jacobian batch. The per-frame linear algebra (the
+EKF's predict and update, the window's Gauss-Newton step) is compiled
+(:mod:`contirob_gym.tracking._filter_kernels`): at ``4K <= 20`` states numpy's per-call
+dispatch cost more than the arithmetic (EKF 242-255 us of CPU per update with numpy, 121-149 us
+compiled, of which the measurement kernel's Jacobian is about 120 us, on a loaded AVX2 EPYC).
 """
 
 from __future__ import annotations
@@ -301,8 +315,14 @@ class IteratedEKF(_Tuned):
     iterations : int
         Gauss-Newton relinearisations per frame, 1 (the EKF) to 5.
     tuned : mapping, optional
-        ``{robot: {sensing: {"q": .., "rho": .., "floor": ..}}}``: values for
-        :meth:`configure` to take.
+        ``{robot: {sensing: {"q": .., "rho": .., "floor": .., "strength": ..}}}``: values
+        for :meth:`configure` to take.
+    strength : float
+        Strength of the learned prior (module docstring); 0 (the default, unless ``tuned``
+        sets it) leaves the prior out even when ``prior`` names a dataset.
+    prior : str or None
+        Dataset whose ``train`` optima of the robot (told by :meth:`configure`) give the
+        prior ``N(mu, Sigma)`` (:func:`contirob_gym.priors.learn_prior`); ``None``: no prior.
     """
 
     name = "ekf"
@@ -479,7 +499,7 @@ class FixedLagSmoother(_Tuned):
         Frames solved jointly, 2 to :data:`MAX_WINDOW`.
     iterations : int
         Gauss-Newton steps per frame, 1 to 5.
-    q, rho, floor, noise, tuned
+    q, rho, floor, noise, tuned, strength, prior
         As :class:`IteratedEKF`.
 
     Notes
