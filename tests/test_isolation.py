@@ -219,6 +219,7 @@ class Misbehave(_Attack):
             conn.send_bytes(b"not a frame")
         if how == "probe":  # what a worker holds: no dataset cache, refused files and ctypes
             assert not datasets._cache, "the worker holds dataset arrays"
+            pkg = str(datasets.package_data_dir().parent)  # not guarded itself
             for action in (
                 lambda: open(datasets.package_data_dir() / "v0.json"),
                 lambda: np.load(datasets.package_data_dir() / "v0.zip"),
@@ -226,6 +227,8 @@ class Misbehave(_Attack):
                 lambda: subprocess.run(["cat", "/etc/hostname"], check=True),
                 lambda: __import__("sqlite3").connect("x.sqlite"),
                 lambda: open(f"/proc/{os.getppid()}/environ"),
+                lambda: os.open("data/v0.zip", os.O_RDONLY, dir_fd=os.open(pkg, os.O_RDONLY)),
+                lambda: os.rename(datasets.package_data_dir() / "v0.zip", "/tmp/x.zip"),
             ):
                 try:
                     action()
@@ -475,3 +478,17 @@ def test_channel_refuses_objects(bad: object) -> None:
 def test_channel_refuses_broken_frames(frame: bytes) -> None:
     with pytest.raises(isolation.ChannelError):
         isolation.decode(frame)
+
+
+def test_guard_rules_for_paths(tmp_path: Path) -> None:
+    folders = tuple(str(p) for p in isolation.guarded_paths())
+    names = isolation._guarded_names(folders)
+    own = str(os.getpid())
+    data = datasets.package_data_dir()
+    assert "v0.zip" in names
+    assert "lies in" in isolation._refused_path(str(data / "v0.zip"), folders, own, names)
+    assert "name of a guarded file" in isolation._refused_path("data/v0.zip", folders, own, names)
+    assert "run store" in isolation._refused_path(str(tmp_path / "r.sqlite"), folders, own, names)
+    assert "another process" in isolation._refused_path("/proc/1/mem", folders, own, names)
+    assert isolation._refused_path(f"/proc/{own}/status", folders, own, names) is None
+    assert isolation._refused_path(str(tmp_path / "model.pt"), folders, own, names) is None

@@ -77,7 +77,7 @@ __all__ = [
 
 #: Wall-time limit of one isolated trial [s]; a worker still running then is killed.
 WALL_LIMIT_S = 1800.0
-#: Seconds the parent waits for a finished worker to exit before killing it.
+#: Seconds the parent waits for a worker that closed its channel to exit (for its exit code).
 JOIN_S = 5.0
 #: Largest message on the channel [bytes] (a 1000 x 27 x 10 Jacobian batch is 2.2 MB).
 MAX_MESSAGE_BYTES = 64 * 2**20
@@ -225,8 +225,23 @@ REFUSED_EVENTS = frozenset(
 )
 
 
-def _refused_path(path: str, folders: tuple[str, ...], own: str) -> str | None:
-    """Why opening ``path`` is refused (``None``: allowed)."""
+def _guarded_names(folders: tuple[str, ...]) -> frozenset[str]:
+    """Names of the files in the guarded folders (recursively)."""
+    names = set()
+    for folder in folders:
+        for _, _, files in os.walk(folder):
+            names.update(files)
+    return frozenset(names)
+
+
+def _refused_path(
+    path: str, folders: tuple[str, ...], own: str, names: frozenset[str] = frozenset()
+) -> str | None:
+    """Why opening ``path`` is refused (``None``: allowed). A relative path whose name is that
+    of a guarded file is refused wherever it resolves (``os.open(name, dir_fd=...)`` resolves
+    against a directory the audit event does not show)."""
+    if not os.path.isabs(path) and os.path.basename(path) in names:
+        return "it has the name of a guarded file"
     real = os.path.realpath(path)
     for folder in folders:
         if real == folder or real.startswith(folder + os.sep):
@@ -242,20 +257,29 @@ def _refused_path(path: str, folders: tuple[str, ...], own: str) -> str | None:
 def install_guard() -> None:
     """Install the isolated worker's audit hook (irrevocable for the life of the process).
 
-    It raises ``PermissionError`` for the events of :data:`REFUSED_EVENTS` and for ``open`` of a
-    path in :func:`guarded_paths`, of any run store (``*.sqlite``) or of another process's
-    ``/proc`` entry (file descriptors, already open, are let through: the worker inherits none
-    of the parent's files but its channel).
+    It raises ``PermissionError`` for the events of :data:`REFUSED_EVENTS` and for ``open`` (or
+    ``os.rename``) of a path in :func:`guarded_paths` (symlinks resolved), of a relative path
+    named like a file there, of any run store (``*.sqlite``) or of another process's ``/proc``
+    entry (file descriptors, already open, are let through: the worker inherits none of the
+    parent's files but its channel).
     """
     folders = tuple(str(p) for p in guarded_paths())
     own = str(os.getpid())
+    names = _guarded_names(folders)
 
     def hook(event: str, args: tuple) -> None:
         if event in REFUSED_EVENTS:
             raise PermissionError(f"isolated benchmark worker: {event} is refused")
-        if event == "open" and args and isinstance(args[0], str | bytes | os.PathLike):
-            path = os.fsdecode(args[0])
-            why = _refused_path(path, folders, own)
+        paths = ()
+        if event == "open" and args:
+            paths = args[:1]
+        elif event == "os.rename":  # moving a guarded file out of its folder
+            paths = args[:2]
+        for arg in paths:
+            if not isinstance(arg, str | bytes | os.PathLike):
+                continue  # an open file descriptor (opened, so checked, before)
+            path = os.fsdecode(arg)
+            why = _refused_path(path, folders, own, names)
             if why is not None:
                 raise PermissionError(
                     f"isolated benchmark worker: opening {path!r} is refused ({why})"
@@ -427,8 +451,10 @@ def _worker_main(conn: Connection) -> None:
             _send(conn, {"op": "error", "traceback": traceback.format_exc()})
         except (EOFError, BrokenPipeError, ConnectionResetError):
             os._exit(1)
-    finally:
-        conn.close()
+    conn.close()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)  # all is sent: skip the interpreter's teardown (about 50 ms with torch loaded)
 
 
 # -- the parent ---------------------------------------------------------------------------------
@@ -571,19 +597,23 @@ def _drive(spec: TrialSpec, info: MethodInfo, counted: CountedProblem, limit: fl
                 PF = _checked_array(msg, "F", 2, allow_none=True)
                 counted.add_generation(PX, PF)  # type: ignore[arg-type]
             elif op == "done":
-                return
+                break
             elif op == "error":
                 raise IsolationError(
                     f"the method failed in its isolated worker:\n{msg.get('traceback')}"
                 )
             else:
                 raise ChannelError(f"isolated worker broke the channel protocol: op {op!r}")
-    finally:
+    except BaseException:
         parent_conn.close()
-        proc.join(JOIN_S)
-        if proc.is_alive():
-            proc.kill()
-            proc.join()
+        proc.kill()
+        proc.join()
+        raise
+    # Done: everything the trial needs is here. The worker exits by itself; it is killed anyway
+    # (a worker that reported done and kept running gets nothing more) and reaped on the next
+    # start, not waited for (its exit, unmapping torch's pages, took 50 ms per trial).
+    parent_conn.close()
+    proc.kill()
 
 
 def run_isolated(spec: TrialSpec, wall_limit: float | None = None) -> TrialResult:
