@@ -107,7 +107,7 @@ FITNESS_RTOL = 1e-9
 COEFFS_ATOL = 1e-6
 #: Tolerances of the bounded least-squares solves.
 SOLVER_TOL = 1e-15
-#: Function-evaluation cap per start (the solves converge in 10-40).
+#: Function-evaluation cap per start.
 MAX_NFEV = 400
 #: The archive and its manifest.
 DATA_PATH = Path(__file__).resolve().parents[2] / "data" / "protocol3-reading-optima.npz"

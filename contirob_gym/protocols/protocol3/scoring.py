@@ -1,8 +1,7 @@
 """Benchmark protocol 3's scoring rules (``contirob-bench-v3``), in one place, with their reasons.
 
-Protocol 2's rules (:mod:`contirob_gym.scoring`) stay frozen. Protocol 3 changes three of them;
-the figures that chose the constants are in ``tests/test_protocol3_scoring.py`` and the commit
-that introduced this module.
+Protocol 2's rules (:mod:`contirob_gym.scoring`) stay frozen. Protocol 3 changes three of them,
+each below with the measured figures that chose its constants.
 
 1. The optimisation score and its floor
 ---------------------------------------
@@ -15,11 +14,12 @@ Why: protocol 2 floored both operands at 1e-12, so the synthetic task's zero opt
 are drawn from the model itself) put every ratio on the floor: a fit at 1e-7 scored 5 decades,
 most of them the distance from an arbitrary 1e-12. Protocol 3 measures every ratio in the units
 the success rule already uses: fitnesses below 1e-9 (an RMS backbone error of about 3e-5 L) are
-as good as the optimum for success, and now for the ratio too. The floor barely moves the other
-tasks: the reference optima of dataset v0/v1 lie between about 8e-10 (5 % quantile, ``paper``
-and ``loaded``) and 1e-5 (``s-shape``), so a ratio of a real task changes by at most
-``log10(1 + 1e-9 / f*)`` (0.03 decades at the ``paper`` median, under 1e-3 on the two-segment
-tasks).
+as good as the optimum for success, and now for the ratio too. The floor is one constant for
+every task, in the fitness's own units (squared fractions of ``L``). It moves the other tasks'
+ratios by at most ``log10(1 + 1e-9 / f*)``, reached far above the optimum: the reference optima
+of datasets v0/v1 lie between about 8e-10 (5 % quantile of ``paper``, ``noisy`` and ``loaded``)
+and 1e-5 (the two-segment tasks), so 0.10 decade at the ``paper`` median optimum (3.9e-9), 0.32
+at its 5 % quantile, under 5e-4 on the two-segment tasks (median optima 3-5e-6).
 
 2. "Solved": one rule relative to the task's own optimum
 --------------------------------------------------------
@@ -30,16 +30,18 @@ A trial is solved when its RMS backbone error against the truth is within :data:
 
 ``MSE1_ref`` is the truth optimum's on a noise-free task and the estimation floor's on a noisy
 one (3.). Why: protocol 2's absolute 0.5 % L meant 50-170 x the optimum's RMS on ``paper`` and
-``loaded`` (a 200 mm robot's optimum is 6-14 um, ``solved`` was 1 mm) but only 1.4-5 x on the
-two-segment tasks, whose optima are 1-3.6e-3 L; and on a noisy task it measured nothing an
+``loaded`` (a 200 mm robot's optimum is 6-19 um, 5-95 %; ``solved`` was 1 mm) but only 1.4-5 x
+on the two-segment tasks, whose optima are 1-3.6e-3 L; and on a noisy task it measured nothing an
 optimiser controls. Relative to the task's optimum "solved" means the same everywhere: the shape
 is recovered as well as the model allows, to within a factor 2 in RMS (4 in MSE1). The factor
-sits on a plateau of the measured distributions of ``RMS / RMS*`` over every protocol-2 trial:
-on ``paper``, ``loaded``, ``helical``, ``synthetic`` and their variants the solved fraction at
-200 evaluations moves by at most 1 point between factors 1.5 and 3 (converged fits sit at
-1.0-1.1, the others orders of magnitude above), and 2 is looser than success (``sqrt 2`` in RMS
-when MSE1 dominates), so a solved trial need not be a success. The same floor as 1. makes the
-synthetic task's threshold ``2 sqrt(1e-9) = 6.3e-5 L``, not zero.
+sits on a plateau of the measured distributions of ``RMS / RMS*`` over every protocol-2 trial
+(``leaderboards/raw/v2-*.csv``, read at 200 evaluations): between factors 1.5 and 3 the solved
+fraction moves by at most 0.7 point on the one-segment tasks (``paper``, ``loaded``,
+``helical``, ``sparse``, ``fewer``, ``synthetic`` and the ``-wide`` variants: converged fits sit
+at 1.0-1.1, the others orders of magnitude above) and by 0.8-5 points on the two-segment ones
+(``s-shape`` 16.7 / 18.0 / 21.7 %), and 2 is looser than success (``sqrt 2`` in RMS when MSE1
+dominates). The same floor as 1. makes the synthetic task's threshold
+``2 sqrt(1e-9) = 6.3e-5 L``, not zero.
 
 The absolute physical ladder (2 % ... 0.05 % L, COCO's runtime ECDF) keeps the physical reading
 of the errors, unchanged from protocol 2 (:data:`contirob_gym.scoring.RMS_TARGETS`).
@@ -48,8 +50,9 @@ of the errors, unchanged from protocol 2 (:data:`contirob_gym.scoring.RMS_TARGET
 -------------------------------------------------
 A method on a noisy task minimises the fitness of the target's *reading*
 (:meth:`contirob_gym.tasks.Task.reading`); protocol 2 compared its result with the noise-free
-optimum, which no estimator reaches (the in-box reading optimum is 10^4.2-10^5.7 times above it
-on ``noisy``), so success was 0 % for every method. Protocol 3 scores
+optimum, which no estimator reaches (the in-box reading optimum is 10^4.0-10^6.1 times above
+it, median 10^4.8, on ``noisy`` and ``noisy-wide``), so success was 0 % for every method.
+Protocol 3 scores
 
 - **optimisation** on the objective the method sees (the fitness of its coefficients on the
   reading) against the in-box optimum of that reading
