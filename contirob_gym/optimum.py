@@ -38,6 +38,9 @@ class OptimumResult:
         Number of starts that reached the best value (within tolerance).
     starts : int
         Number of starts run.
+    evaluations : int
+        Model evaluations used, every start together: one per residual vector, the
+        central-difference Jacobian's included (``4K`` per Jacobian).
     """
 
     fitness: float
@@ -46,6 +49,7 @@ class OptimumResult:
     coeffs: np.ndarray
     hits: int
     starts: int
+    evaluations: int = 0
 
 
 class _Residuals:
@@ -58,9 +62,12 @@ class _Residuals:
         self.K = K
         n = 2 * K
         self._steps = np.concatenate([np.eye(n), -np.eye(n)]) * _FD_STEP
+        #: Residual vectors evaluated so far (the label cost of the fit).
+        self.evaluations = 0
 
     def batch(self, c: np.ndarray) -> np.ndarray:
         """Residuals of a batch of flat coefficient vectors, shape ``(B, 27)``."""
+        self.evaluations += c.shape[0]
         return evaluate(c, self.q, self.t, self.length, K=self.K).residuals
 
     def __call__(self, c: np.ndarray) -> np.ndarray:
@@ -145,6 +152,7 @@ def reference_optimum(
         coeffs=best_x.reshape(2, K),
         hits=_count_hits(values, best_f),
         starts=len(values),
+        evaluations=res.evaluations - 1,  # the final re-evaluation above is bookkeeping
     )
 
 
@@ -168,6 +176,7 @@ def batch_optimum(
     extra: np.ndarray | None = None,
     chain: bool = False,
     budget: int = 1000,
+    counts: bool = False,
 ) -> dict[str, np.ndarray]:
     """Reference optima of a batch of shapes by :func:`contirob_gym.identify` from many starts.
 
@@ -196,6 +205,10 @@ def batch_optimum(
         Also fit every frame from its predecessor's optimum (see above).
     budget : int
         Evaluations per fit.
+    counts : bool
+        Also return what the fits cost (their label cost): ``forward`` ``(N,)``, the forward
+        evaluations, and ``jacobians`` ``(N,)``, the analytic Jacobians, of every fit of the
+        shape together.
 
     Returns
     -------
@@ -243,11 +256,13 @@ def batch_optimum(
     n_fits = np.full(n, len(fits), dtype=np.int64)
     improved = np.zeros(n, dtype=np.int64)
     chained = np.full(n, np.inf)
+    chain_cost = np.zeros((2, n), dtype=np.int64)
     if chain:
         for k in range(1, n):
             r = identify(q[k], t[k], K=K, length=length, initial=out["coeffs"][k - 1],
                          budget=budget, fallback=False)  # fmt: skip
             chained[k] = r.fitness
+            chain_cost[:, k] = r.evaluations, r.iterations
             n_fits[k] += 1
             if r.fitness < out["fitness"][k]:
                 if r.fitness < out["fitness"][k] * (1.0 - HIT_RTOL):
@@ -261,4 +276,18 @@ def batch_optimum(
     out["hits"] = hits.astype(np.int64)
     out["starts"] = n_fits
     out["chain_improved"] = improved
+    if counts:
+        from contirob_gym.kinematics import JACOBIAN_COST
+
+        # identify charges one evaluation per LM step (a forward evaluation) and JACOBIAN_COST
+        # per Jacobian, so the two counts are recovered from its totals
+        used = np.sum([f.evaluations for f in fits], axis=0) + chain_cost[0]
+        steps = np.sum([f.iterations for f in fits], axis=0) + chain_cost[1]
+        jacobians, rest = np.divmod(used - steps, JACOBIAN_COST)
+        if np.any(rest):
+            raise RuntimeError(
+                "identify's evaluation count is not steps + JACOBIAN_COST x Jacobians"
+            )
+        out["forward"] = steps.astype(np.int64)
+        out["jacobians"] = jacobians.astype(np.int64)
     return out

@@ -175,7 +175,6 @@ def build_shape(config: DatasetConfig, robot_name: str, split: str, index: int) 
     """
     from contirob_gym.control import simulate_closed_loop
     from contirob_gym.control.scenarios import sample_setpoints
-    from contirob_gym.optimum import reference_optimum
     from contirob_gym.physics import StaticsConvergenceError
 
     robot = _robot(robot_name)
@@ -225,6 +224,48 @@ def build_shape(config: DatasetConfig, robot_name: str, split: str, index: int) 
         "inputs/settle_time": np.float64(loop.time[-1]),
         "inputs/attempts": np.int64(attempt + 1),
     }
+    out.update(shape_optima(config, points, tcp, length, key))
+    return out
+
+
+def shape_optima(
+    config: DatasetConfig,
+    points: np.ndarray,
+    tcp: np.ndarray,
+    length: float,
+    key: list[int],
+    *,
+    counts: dict[int, int] | None = None,
+) -> ShapeFields:
+    """The reference optima of one shape at every ``K`` of the config, in increasing ``K``.
+
+    Each ``K`` is fitted by :func:`contirob_gym.optimum.reference_optimum` from the seed
+    ``[*key, 1000 + K]``, with the optimum at the previous ``K`` (padded with zeros) as an extra
+    start.
+
+    Parameters
+    ----------
+    config : DatasetConfig
+        The dataset's config (its ``optimum`` settings).
+    points : ndarray, shape (8, 3)
+        Ideal division points.
+    tcp : ndarray, shape (3,)
+        Ideal TCP vector.
+    length : float
+        Backbone length.
+    key : list of int
+        ``[seed, robot index, split index, shape index]`` (:func:`build_shape`).
+    counts : dict of int to int, optional
+        Filled with the model evaluations each ``K``'s fit used (its label cost).
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``optimum_k{K}/{fitness,mse1,mse2,coeffs,hits,starts}``.
+    """
+    from contirob_gym.optimum import reference_optimum
+
+    out: ShapeFields = {}
     previous = None
     for K in sorted(config.optimum.K):
         opt_rng = np.random.default_rng(np.random.SeedSequence([*key, 1000 + K]))
@@ -243,6 +284,8 @@ def build_shape(config: DatasetConfig, robot_name: str, split: str, index: int) 
             required_hits=config.optimum.required_hits,
         )
         previous = opt.coeffs
+        if counts is not None:
+            counts[K] = opt.evaluations
         base = f"optimum_k{K}/"
         out[base + "fitness"] = np.float64(opt.fitness)
         out[base + "mse1"] = np.float64(opt.mse1)

@@ -285,7 +285,11 @@ def _optima(
     length: float,
     key: list[int],
     chain: bool,
+    counts: bool = False,
 ) -> dict[str, np.ndarray]:
+    """Reference optima of a batch of shapes (leading shape ``lead``) at every ``K`` of the config,
+    by :func:`contirob_gym.optimum.batch_optimum` from the seed ``[*key, 1000 + K]``; with
+    ``counts`` also ``optimum_k{K}/forward`` and ``/jacobians``, what each ``K``'s fits cost."""
     from contirob_gym.optimum import batch_optimum
 
     out: dict[str, np.ndarray] = {}
@@ -306,6 +310,7 @@ def _optima(
             starts,
             extra=None if extra is None else extra.reshape(-1, 2, K),
             chain=chain,
+            counts=counts,
         )
         previous = opt["coeffs"].reshape(*lead, 2, K)
         for name, value in opt.items():
