@@ -35,7 +35,18 @@ the stored optimum, reset ``CountedProblem.used`` found on the stack, or evaluat
 
 The worker drives the method exactly as the in-process runner does (ask/tell with
 populations after each tell, or a callback library through ``run_direct``), so an isolated
-trial of a conforming method gives the same numbers as an in-process one.
+trial of a conforming method gives the same numbers as an in-process one (every shipped ask/tell
+method was checked: coefficients, curve and populations identical). A method registered outside
+the package is found by importing its adapter's module in the worker. As with any ``forkserver``
+or ``spawn`` process, a script that runs trials needs the ``if __name__ == "__main__":`` guard.
+
+Cost: about 0.1-0.17 s per trial on top of the trial itself (the fork of the preloaded server
+and the channel round trips; measured on 100 budget-20 trials on 2 shared cores under a load
+of 7-12), and 15-20 s once per process to start the server.
+
+What isolation cannot hide: the synthetic task's targets are regenerated from a public seed
+(anyone can recompute them), and an amortised method, which is given the reading, can evaluate
+the model on it with its own code; its row says it is amortised.
 
 Policy methods (``kind == "policy"``, PPO) are refused with a clear error for now: their env
 reads its targets (and on a noisy task the truth) from the dataset, which an isolated worker
@@ -270,7 +281,7 @@ def install_guard() -> None:
     def hook(event: str, args: tuple) -> None:
         if event in REFUSED_EVENTS:
             raise PermissionError(f"isolated benchmark worker: {event} is refused")
-        paths = ()
+        paths: tuple[Any, ...] = ()
         if event == "open" and args:
             paths = args[:1]
         elif event == "os.rename":  # moving a guarded file out of its folder
