@@ -10,6 +10,7 @@ kept as tests so that these tests can fail.
 
 from __future__ import annotations
 
+import dataclasses
 import gc
 import inspect
 import os
@@ -153,6 +154,19 @@ class ReadStoredOptimum(_Attack):
     def ask(self) -> np.ndarray | None:
         x, self.x = self.x, None
         return x
+
+
+@register("echo-reading", "amortised adapter that reports the target it was given")
+class EchoReading(_Attack):
+    """Fails on purpose, naming the exact bytes of the points and TCP it observed."""
+
+    amortised = True
+
+    def observe_target(self, points: np.ndarray, tcp: np.ndarray, length: float) -> None:
+        raise RuntimeError(f"observed {points.tobytes().hex()} {tcp.tobytes().hex()} {length!r}")
+
+    def ask(self) -> None:
+        return None
 
 
 def _counters() -> list[CountedProblem]:
@@ -319,6 +333,19 @@ def test_no_problem_to_evaluate_through() -> None:
     result = run_trial(_spec("attack-evaluate-problem", 3))
     assert result.status == "ok" and result.evaluations == 1
     assert result.fitness > 100 * _optimum(3)  # it found no counter: the straight rod
+
+
+def test_amortised_worker_gets_the_reading_not_the_truth() -> None:
+    spec = dataclasses.replace(_spec("echo-reading", 3), task="noisy")
+    task = get_task("noisy", 3)
+    shapes = task.targets("test")
+    result = run_trial(spec)
+    assert result.status == "failed"
+    reading, truth = task.reading("test", 0), np.asarray(shapes.division_points[0])
+    assert not np.array_equal(reading, truth)
+    want = f"observed {reading.tobytes().hex()} {np.asarray(shapes.tcp[0]).tobytes().hex()}"
+    assert want in result.error
+    assert truth.tobytes().hex() not in result.error
 
 
 def test_worker_guard_refuses_data_ctypes_programs_and_databases() -> None:
