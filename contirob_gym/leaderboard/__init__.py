@@ -18,6 +18,11 @@ Two steps, one command:
 
    Regeneration from the same raw files is byte-identical; ``--check`` fails when a generated
    file is stale or missing.
+3. The measured robots' pages (``leaderboards/soromox-tentacle-*.md`` and ``.csv``,
+   :mod:`~contirob_gym.leaderboard.measured`) are computed, not read from raw files: written
+   when they are out of tolerance or missing, and checked by value within stated tolerances,
+   never by bytes. ``contirob leaderboard`` handles them in a folder that carries them (one of
+   their files exists or the index links them) or with ``--measured``.
 
 Reference optima come from the dataset and protocol 1's success rule from the env, in one place
 (:mod:`~contirob_gym.leaderboard.reference`); protocol 2's rules are in :mod:`contirob_gym.scoring`.
@@ -32,6 +37,7 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
+from contirob_gym.leaderboard import measured as measured_pages
 from contirob_gym.leaderboard import raw_v2
 from contirob_gym.leaderboard.board_v2 import INDEX, generate_v2, render_index
 from contirob_gym.leaderboard.export import ExportError, export_run, load_training_cost
@@ -63,9 +69,13 @@ def read_any(path: str | Path) -> tuple[int, RawFile]:
     return 1, read_raw(path)
 
 
-def generate(root: str | Path = "leaderboards") -> dict[Path, str]:
+def generate(root: str | Path = "leaderboards", measured: bool | None = None) -> dict[Path, str]:
     """Text of every generated file from ``<root>/raw``: protocol 1's ``<root>/<env id>.md`` and
     ``.csv``, protocol 2's ``<root>/<task>.md`` and ``.csv``, and the index ``<root>/README.md``.
+
+    ``measured``: whether the index links the measured robots' pages (default: when ``root``
+    carries them, :func:`~contirob_gym.leaderboard.measured.enabled`); the pages themselves are
+    computed and checked by :func:`~contirob_gym.leaderboard.measured.update`.
 
     Raises
     ------
@@ -101,7 +111,9 @@ def generate(root: str | Path = "leaderboards") -> dict[Path, str]:
     pages, boards = generate_v2(v2_files, root)
     out.update(pages)
     tracking = (root / "tracking.md").exists()
-    out[root / INDEX] = render_index(boards, sorted(by_env), tracking)
+    with_measured = measured_pages.enabled(root) if measured is None else measured
+    stems = measured_pages.PAGES if with_measured else ()
+    out[root / INDEX] = render_index(boards, sorted(by_env), tracking, stems)
     return out
 
 
@@ -147,7 +159,14 @@ def main(argv: list[str], prog: str = "contirob leaderboard") -> int:
         "--check",
         action="store_true",
         help="write nothing; exit 1 if a generated file is missing or stale, or a protocol-2 "
-        "page has no raw results any more",
+        "page has no raw results any more (the measured robots' pages: recomputed and compared "
+        "by value within their tolerances)",
+    )
+    parser.add_argument(
+        "--measured",
+        action="store_true",
+        help="also compute the measured robots' pages (soromox-tentacle-*) in a folder that does "
+        "not carry them yet (a folder that does always gets them)",
     )
     args = parser.parse_args(argv)
     try:
@@ -162,7 +181,8 @@ def main(argv: list[str], prog: str = "contirob leaderboard") -> int:
                       "(counted in the tables' 'failed' column)", file=sys.stderr)  # fmt: skip
         elif args.training_cost or args.name:
             parser.error("--name and --training-cost go with --export")
-        texts = generate(args.root)
+        with_measured = args.measured or measured_pages.enabled(args.root)
+        texts = generate(args.root, measured=with_measured)
     except (ExportError, RawResultsError) as exc:
         print(f"{prog}: {exc}", file=sys.stderr)
         return 2
@@ -179,10 +199,20 @@ def main(argv: list[str], prog: str = "contirob leaderboard") -> int:
         print(f"{prog}: {'' if args.check else 'warning: '}{path} is a protocol-2 page without "
               "raw results (its raw file was removed?); delete it or restore the raw file",
               file=sys.stderr)  # fmt: skip
+    measured_stale = False
+    if with_measured:
+        written, problems = measured_pages.update(args.root, check=args.check)
+        for path in written:
+            print(f"wrote {path}")
+        if args.check:
+            for why in problems:
+                print(f"{prog}: measured page does not hold: {why}; run `{prog}`",
+                      file=sys.stderr)  # fmt: skip
+            measured_stale = bool(problems)
     if stale:
         for path in stale:
             print(f"{prog}: {path} is stale or missing; run `{prog}`", file=sys.stderr)
-    return 1 if stale or (args.check and orphans) else 0
+    return 1 if stale or measured_stale or (args.check and orphans) else 0
 
 
 def orphan_pages(root: str | Path, texts: dict[Path, str]) -> list[Path]:

@@ -21,6 +21,7 @@ import csv
 import io
 import math
 from collections import defaultdict
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,6 +38,7 @@ from contirob_gym.leaderboard._common import (
     training_cost_text,
 )
 from contirob_gym.leaderboard._common import format_g as _g
+from contirob_gym.leaderboard.measured import index_lines as measured_index_lines
 from contirob_gym.leaderboard.precision import (
     LOG_RATIO_DECIMALS,
     SIGNIFICANT_DIGITS,
@@ -424,9 +426,15 @@ def csv_text(board: TaskBoard) -> str:
     return buf.getvalue()
 
 
-def render_index(boards: dict[str, TaskBoard], v1_pages: list[str], tracking: bool = False) -> str:
+def render_index(
+    boards: dict[str, TaskBoard],
+    v1_pages: list[str],
+    tracking: bool = False,
+    measured: Sequence[str] = (),
+) -> str:
     """``leaderboards/README.md``: the headline table and links to every page (``tracking``:
-    also to the tracking page)."""
+    also to the tracking page; ``measured``: the stems of the measured robots' pages, listed in
+    a last section of their own, so the text above it does not depend on them)."""
     from contirob_gym.tasks import TASKS
 
     b = scoring.HEADLINE_BUDGET
@@ -479,6 +487,7 @@ def render_index(boards: dict[str, TaskBoard], v1_pages: list[str], tracking: bo
     if tracking:
         out += ["", "Tracking (dataset v1's closed-loop trajectories, `contirob track "
                 "configs/tracking/v1.yaml`): [tracking.md](tracking.md)"]  # fmt: skip
+    out += measured_index_lines(measured)
     return "\n".join(out) + "\n"
 
 
