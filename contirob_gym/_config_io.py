@@ -1,5 +1,6 @@
-"""YAML configs validated on load (STYLE item 7): unknown keys and wrong types are errors that
-name the key and the file. Shared by the benchmark configs and the dataset configs.
+"""YAML configs validated on load: unknown keys and wrong types are errors that name the key and
+the file, so a misspelt setting never silently falls back to its default. Shared by the benchmark
+configs and the dataset configs.
 """
 
 from __future__ import annotations

@@ -118,7 +118,7 @@ def test_help_is_plain_whole_and_every_option_has_a_help_text(words, capsys):
 
 
 #: Commands whose ``--workers`` default is still another (their modules are owned elsewhere).
-OTHER_WORKERS_DEFAULT = {("generate-dataset",): "datasets.build defaults to all cores"}
+OTHER_WORKERS_DEFAULT: dict[tuple[str, ...], str] = {}
 
 
 def test_every_workers_option_has_the_same_default(capsys):

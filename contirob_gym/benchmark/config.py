@@ -1,4 +1,4 @@
-"""Benchmark and method configs: YAML validated on load (STYLE item 7).
+"""Benchmark and method configs: YAML validated on load (a misspelt key is an error naming it).
 
 A benchmark config (``configs/benchmark/*.yaml``)::
 

@@ -6,10 +6,11 @@ a batch of flat coefficient vectors ``X`` of shape ``(n, 2K)`` to the objectives
 - ``MSE1 = (1/8) sum_i |p(s_i) - p_ideal(s_i)|^2 / L^2`` (shape deviation),
 - ``MSE2 = |t(L) - t_ideal(L)|^2`` (TCP approach-vector deviation),
 
-stacked as ``F`` of shape ``(n, 2)``. The problem knows no optimiser (STYLE item 3): it is a pymoo
-:class:`~pymoo.core.problem.Problem`, so ``pymoo.optimize.minimize(problem, NSGA2())`` works on it
-directly, while the benchmark runner hands methods only a :class:`SearchSpace` and feeds them
-evaluations through its counter (:mod:`contirob_gym.benchmark.observer`).
+stacked as ``F`` of shape ``(n, 2)``. The problem knows no optimiser (problems and solvers stay
+apart): it is a pymoo :class:`~pymoo.core.problem.Problem`, so
+``pymoo.optimize.minimize(problem, NSGA2())`` works on it directly, while the benchmark runner
+hands methods only a :class:`SearchSpace` and feeds them evaluations through its counter
+(:mod:`contirob_gym.benchmark.observer`).
 """
 
 from __future__ import annotations

@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from tqdm import tqdm
 
-from contirob_gym._cli_text import plain
+from contirob_gym._cli_text import DEFAULT_WORKERS, plain
 from contirob_gym._config_io import (
     ConfigError,
     check_keys,
@@ -427,7 +427,10 @@ def build_parser(prog: str, description: str, example: str) -> argparse.Argument
         "never receives a published version or a --limit build)",
     )
     parser.add_argument(
-        "--workers", type=int, default=None, help="worker processes (default: all cores)"
+        "--workers",
+        type=int,
+        default=DEFAULT_WORKERS,
+        help=f"worker processes; any number gives the same dataset (default: {DEFAULT_WORKERS})",
     )
     parser.add_argument("--limit", type=int, default=None, help="only the first N items per split")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
@@ -481,7 +484,7 @@ def main(argv: list[str] | None = None, prog: str = "contirob generate-dataset")
         "robots": robots,
         "limit": args.limit,
         "statistics": _statistics(config, arrays),
-        "build": {"seconds": round(elapsed, 1), "workers": args.workers or os.cpu_count()},
+        "build": {"seconds": round(elapsed, 1), "workers": args.workers},
         # what decides the last bits: a rebuild is compared byte for byte only where it matches
         "platform": fingerprint(),
     }
