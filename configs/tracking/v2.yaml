@@ -1,8 +1,12 @@
 # Tracking leaderboard, version 2 (dataset v1; issue 24): every tracker of version 1
 # (configs/tracking/v1.yaml, leaderboards/tracking.md, both unchanged), the temporal filters with
 # the learned prior (contirob_gym.tracking.filters) and the estimation floor of every variant
-# (contirob_gym.tracking.floor), all under every sensing variant. Run (niced, ~N min on 2 cores):
+# (contirob_gym.tracking.floor), all under every sensing variant. Run (niced):
 #   nice contirob track configs/tracking/v2.yaml --no-progress
+# It took 12 min 58 s elapsed on 2 cores at load average 10 (25 % of a core on average: 191 s of
+# user CPU, so about 3.5 min on an idle machine); of the 153 s of CPU inside tracker updates,
+# identify(budget=1000) took 51 s, nearest-frame 34 s, warm LM 24 s, PPO 22 s, the two EKFs 9 s,
+# the regressor 7 s and the smoother 6 s; the floors, loading and writing the rest.
 # and check the page against its raw file (on any CPU):
 #   contirob track configs/tracking/v2.yaml --check
 #

@@ -411,9 +411,10 @@ def render_v2(
         "[mm]; share of frames solved; frames until first solved; share of tip reversals after "
         "lock at which the frame is solved; median fitness / reference optimum; evaluations per "
         "frame, a Jacobian counting 6; wall time per update, mean / p99 us), then the CPU time "
-        "of the process per update (mean / p99 us, `time.process_time`: what the tracker costs "
-        "even on a loaded machine) and the share of one core that CPU time takes at 50 Hz (the "
-        "budget is 1 %).",
+        "of the process per update (mean / p99 us, `time.process_time`: it leaves out the time "
+        "other processes hold the CPU, though contention for shared cores and caches on a "
+        "loaded machine still inflates it) and the share of one core that CPU time takes at "
+        "50 Hz (the budget is 1 %, 200 us). Floors have no time or evaluations.",
         "",
         "Floors (`floor(...)` rows, not trackers; `contirob_gym.tracking.floor`): per frame, the "
         "reference optimum's error plus the Cramer-Rao spread `tr(J_p C J_p^T)` of the shape "
