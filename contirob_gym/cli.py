@@ -67,8 +67,12 @@ COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
         "Run a benchmark config through the shared runner (resumable).",
     ),
     ("train", "ppo"): (
-        "contirob_gym.benchmark.cli:train_ppo_main",
-        "Train the PPO agent on the train split from a method config.",
+        "contirob_gym.benchmark.methods._policy:train_main",
+        "Train the PPO agent on the train split from a method config (one model per seed).",
+    ),
+    ("train", "sac"): (
+        "contirob_gym.benchmark.methods._policy:train_main",
+        "Train the SAC agent (protocol 3) on the train split from a method config.",
     ),
     ("train", "ppo-track"): (
         "contirob_gym.tracking.ppo:main",
@@ -88,7 +92,7 @@ COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
     ),
     ("tune-ppo",): (
         "contirob_gym.benchmark.methods.ppo:tune_main",
-        "Tune PPO's main training knobs on val with short trainings (Optuna TPE).",
+        "Alias of 'contirob tune' for a PPO config on its task, with shorter trainings.",
     ),
     ("leaderboard",): (
         "contirob_gym.leaderboard:main",
@@ -111,7 +115,8 @@ PARSERS: dict[tuple[str, ...], str] = {
     ("bench", "physics"): "contirob_gym.commands.bench:bench_physics_parser",
     ("bench", "control"): "contirob_gym.commands.bench:bench_control_parser",
     ("run",): "contirob_gym.commands.benchmark:run_parser",
-    ("train", "ppo"): "contirob_gym.commands.benchmark:train_ppo_parser",
+    ("train", "ppo"): "contirob_gym.commands.benchmark:train_policy_parser",
+    ("train", "sac"): "contirob_gym.commands.benchmark:train_policy_parser",
     ("train", "regressor"): "contirob_gym.commands.benchmark:train_regressor_parser",
     ("tune-ppo",): "contirob_gym.commands.benchmark:tune_ppo_parser",
 }

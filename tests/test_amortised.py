@@ -19,12 +19,14 @@ from contirob_gym.benchmark.methods.amortised import (
     NearestNeighbour,
     NearestNeighbourSettings,
     Regressor,
-    RegressorTrainSettings,
-    shape_features,
 )
 from contirob_gym.benchmark.protocol import get_method
 from contirob_gym.benchmark.runner import TrialSpec, plan_trials, run_trial
 from contirob_gym.kinematics import JACOBIAN_COST
+from contirob_gym.learned import features, lookup, regressor, regressor_training
+from contirob_gym.learned.features import shape_features
+from contirob_gym.learned.records import record_path
+from contirob_gym.learned.regressor_training import RegressorTrainSettings
 from contirob_gym.tasks import Task, get_task
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "methods"
@@ -112,9 +114,9 @@ def test_regressor_refuses_another_k(tiny_regressor):
 
 def test_regressor_training_is_deterministic():
     t = RegressorTrainSettings(**TINY)
-    a, info_a = amortised.fit("paper", 3, t)
-    b, info_b = amortised.fit("paper", 3, t)
-    c, _ = amortised.fit("paper", 4, t)
+    a, info_a = regressor_training.fit("paper", 3, t)
+    b, info_b = regressor_training.fit("paper", 3, t)
+    c, _ = regressor_training.fit("paper", 4, t)
     assert a["state_dict"].keys() == b["state_dict"].keys()
     assert all(torch.equal(a["state_dict"][k], b["state_dict"][k]) for k in a["state_dict"])
     assert info_a == info_b
@@ -142,17 +144,17 @@ def test_training_never_reads_the_test_split(monkeypatch):
         get_task("paper").targets("test")  # the guard is in place
     t = RegressorTrainSettings(**TINY)
     for task in ("paper", "noisy"):  # noisy: the seeded readings of train and val shapes
-        _, info = amortised.fit(task, 0, t)
+        _, info = regressor_training.fit(task, 0, t)
         assert info["n_train"] == 2000 and info["n_val"] == 200
     datasets.clear_cache()  # the table is built now, under the guard
-    assert amortised.lookup_table("paper").features.shape == (2000, 27)
+    assert lookup.lookup_table("paper").features.shape == (2000, 27)
     with pytest.raises(ValueError, match="not 'test'"):
-        amortised.training_pairs("paper", "test")
+        features.training_pairs("paper", "test")
 
 
 def test_noisy_training_inputs_follow_the_task_noise_model():
     task = get_task("noisy")
-    X, _ = amortised.training_pairs("noisy", "train")
+    X, _ = features.training_pairs("noisy", "train")
     shapes = task.targets("train")
     assert np.array_equal(X[5], shape_features(task.reading("train", 5), shapes.tcp[5], 0.2))
     clean = shape_features(shapes.division_points[5], shapes.tcp[5], 0.2)
@@ -171,7 +173,7 @@ def test_regressor_one_trial_per_model_each_starting_at_its_prediction(tiny_regr
     for repeat in (0, 1):
         res = run_trial(_spec("regressor", s, "paper", "test", 2, 1, repeat))
         assert res.status == "ok", res.error
-        model = amortised.load_model(s["models"][repeat], s["models_sha256"][repeat])
+        model = regressor.load_model(s["models"][repeat], s["models_sha256"][repeat])
         assert np.allclose(res.coeffs, np.clip(model.predict(feature), lo, hi), atol=0, rtol=0)
     assert get_method("regressor").cls is Regressor
     with pytest.raises(ValueError, match="repeat 2 has no model"):
@@ -194,7 +196,7 @@ def test_training_files_and_cost(tiny_regressor):
     cost = Regressor.training_cost(s)
     assert cost["evaluations"] == 0 and len(cost["seconds_per_model"]) == 2
     for model, sha in zip(s["models"], s["models_sha256"], strict=True):
-        data = json.loads(amortised.cost_path(model).read_text())
+        data = json.loads(record_path(model).read_text())
         assert data["model_sha256"] == sha and data["split"] == "train"
         assert data["early_stopping"] == "val" and data["timesteps"] == 0
         assert {"wall_time_s", "epochs", "train_loss", "val_loss", "versions"} <= set(data)

@@ -46,6 +46,7 @@ import argparse
 import dataclasses
 import math
 import sys
+import tempfile
 import time
 import warnings
 import zlib
@@ -64,7 +65,7 @@ from contirob_gym.benchmark.config import (
     MethodEntry,
     load_method_config,
 )
-from contirob_gym.benchmark.protocol import get_method
+from contirob_gym.benchmark.protocol import Optimizer, Param, get_method
 from contirob_gym.benchmark.runner import TrialResult, TrialSpec, plan_trials, run_trial
 
 if TYPE_CHECKING:
@@ -95,6 +96,13 @@ MIN_IMPROVEMENT = 1e-3
 DEFAULT_ATTR = "contirob_default"
 #: Study attributes that must match when a stored study is continued.
 STUDY_KEYS = ("method", "base_settings", "task", "split", "targets", "repeats", "budget", "seed")
+#: More of them for a trained (RL) method: its training settings and the proxy length.
+TRAINED_STUDY_KEYS = ("base_train", "timesteps", "train_seed")
+#: Prefix of a training setting in a method's ``training_search_space`` (``train.learning_rate``).
+TRAIN_PREFIX = "train."
+#: The training seed of every tuning trial of a trained method (common random numbers: settings
+#: are compared with the same seed), away from the final trainings' seeds (0, 1, 2).
+TUNING_TRAIN_SEED = 1000
 
 
 class TuningError(ValueError):
@@ -180,11 +188,18 @@ def objective_value(specs: Sequence[TrialSpec], results: Sequence[TrialResult]) 
 
 
 def plan(
-    entry: MethodEntry, task: str, targets: int, repeats: int, budget: int, seed: int
+    entry: MethodEntry,
+    task: str,
+    targets: int,
+    repeats: int,
+    budget: int,
+    seed: int,
+    protocol: int = 2,
 ) -> list[TrialSpec]:
     """The runs of one tuning trial of ``entry`` (its settings), in a fixed order: the first
-    ``targets`` shapes of the ``val`` split x ``repeats`` seeds (one for deterministic methods),
-    at ``budget``, with the run seed :func:`tuning_run_seed` ``(seed)``."""
+    ``targets`` shapes of the ``val`` split x ``repeats`` seeds (one for deterministic methods;
+    one per trained model for a policy method), at ``budget``, with the run seed
+    :func:`tuning_run_seed` ``(seed)``, under ``protocol``."""
     config = BenchmarkConfig(
         name=f"tune-{entry.label}-{task}",
         task=task,
@@ -195,7 +210,7 @@ def plan(
         budget=budget,
         methods=(entry,),
         source=entry.source,
-        protocol=2,
+        protocol=protocol,
         budgets=(budget,),
     )
     specs = plan_trials(config)
@@ -220,10 +235,10 @@ class _Runs:
         if self._pool is None:
             out = []
             for spec in specs:
-                out.append(run_trial(spec))
+                out.append(_run(spec))
                 tick()
             return out
-        futures = [self._pool.submit(run_trial, spec) for spec in specs]
+        futures = [self._pool.submit(_run, spec) for spec in specs]
         out = []
         for fut in futures:  # plan order
             out.append(fut.result())
@@ -233,6 +248,79 @@ class _Runs:
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(cancel_futures=True)
+
+
+def _run(spec: TrialSpec) -> TrialResult:
+    """One tuning run through the runner. A policy method under protocol 3 runs in this process
+    (:func:`~contirob_gym.benchmark.runner.run_in_process`): protocol 3's isolated workers do
+    not drive policies yet (their env reads its targets from the dataset); tuning reads ``val``
+    only, and the benchmark's test trials of such a method are refused until they do."""
+    from contirob_gym.benchmark.runner import run_in_process
+
+    if spec.protocol >= 3 and get_method(spec.method).cls.kind == "policy":
+        return run_in_process(spec)
+    return run_trial(spec)
+
+
+def tuning_space(cls: type[Optimizer]) -> dict[str, Param]:
+    """What :func:`tune` tunes of a method class: its ``search_space`` (settings) and, for a
+    trained method, its ``training_search_space`` (names ``train.*`` are training settings)."""
+    return {**cls.search_space, **getattr(cls, "training_search_space", {})}
+
+
+def _inside(value: object, param: Param) -> object:
+    """``value`` clipped into a numeric ``param``'s range, as the default trial records it for
+    the sampler (PPO's ``ent_coef`` 0 on a log range); the trial itself runs the config's
+    exact value."""
+    if param.kind == "categorical" or not isinstance(value, int | float):
+        return value
+    return type(value)(min(max(value, param.low), param.high))
+
+
+def _split(values: dict) -> tuple[dict, dict]:
+    """``(settings, train settings)`` of a trial's values (``train.*`` names to the latter)."""
+    settings = {k: v for k, v in values.items() if not k.startswith(TRAIN_PREFIX)}
+    train = {k.removeprefix(TRAIN_PREFIX): v for k, v in values.items()
+             if k.startswith(TRAIN_PREFIX)}  # fmt: skip
+    return settings, train
+
+
+def trained_entry(
+    source: Path,
+    entry: MethodEntry,
+    values: dict,
+    folder: Path,
+    timesteps: int | None,
+    seed: int = TUNING_TRAIN_SEED,
+) -> MethodEntry:
+    """``entry`` with ``values`` (settings and ``train.*``), one model trained for ``timesteps``
+    (``None``: the full length) with ``seed`` into ``folder``, loaded as a method config.
+
+    The model is trained by the policy method's own trainer
+    (:func:`contirob_gym.benchmark.methods._policy.train_one`) on the task's ``train`` split.
+    """
+    from contirob_gym.benchmark.methods._policy import train_one
+
+    settings, train = _split(values)
+    raw = yaml.safe_load(source.read_text()) or {}
+    raw_settings = {**(raw.get("settings") or {}), **settings, "models": ["trial.zip"]}
+    for key in ("models_sha256", "model_sha256"):
+        raw_settings.pop(key, None)
+    if "model" in raw_settings:
+        raw_settings["model"] = "trial.zip"
+    train = {**(entry.train or {}), **train}
+    if "n_steps" in train and "n_envs" in train:  # PPO: a batch never exceeds a rollout
+        train["batch_size"] = min(int(train["batch_size"]), int(train["n_steps"] * train["n_envs"]))
+    config = folder / "trial.yaml"
+    data = {
+        "method": entry.method,
+        "settings": {k: _yaml_value(v) for k, v in raw_settings.items()},
+        "train": {k: _yaml_value(v) for k, v in train.items()},
+    }
+    config.write_text(yaml.safe_dump(data, sort_keys=False))
+    unresolved = load_method_config(config)
+    train_one(unresolved, config, folder / "trial.zip", seed, timesteps, progress=False)
+    return load_method_config(config)
 
 
 class _TrialFailed(RuntimeError):
@@ -268,7 +356,8 @@ def _check_study(study: optuna.Study, attrs: dict, study_path: Path) -> None:
         for key, value in attrs.items():
             study.set_user_attr(key, value)
         return
-    diff = [k for k in STUDY_KEYS if stored.get(k) != attrs[k]]
+    keys = STUDY_KEYS + tuple(k for k in TRAINED_STUDY_KEYS if k in attrs)
+    diff = [k for k in keys if stored.get(k) != attrs[k]]
     if diff:
         detail = ", ".join(f"{k}: stored {stored.get(k)!r}, now {attrs[k]!r}" for k in diff)
         raise TuningError(
@@ -296,10 +385,18 @@ def write_tuned_config(
     repeats: int,
     budget: int,
     description: str,
+    timesteps: int | None = None,
 ) -> None:
-    """Write the tuned method config (every setting spelled out, a header saying how)."""
+    """Write the tuned method config (every setting spelled out, a header saying how).
+
+    A trained method's (``training_search_space``, ``train.*`` names) goes to ``train`` and its
+    models are renamed ``<stem>-tuned.seed<i>.zip``, to be retrained at full length.
+    """
     seeds = f"{repeats} seed{'s' if repeats != 1 else ''}"
-    changed = [k for k in outcome.best_settings if outcome.best_settings[k] != entry.settings[k]]
+    chosen, tuned_train = _split(outcome.best_settings)
+    trained = bool(tuned_train)
+    defaults = {**entry.settings, **{TRAIN_PREFIX + k: v for k, v in (entry.train or {}).items()}}
+    changed = [k for k in outcome.best_settings if outcome.best_settings[k] != defaults.get(k)]
     header = [
         f"Tuned settings of {source.as_posix()} ({entry.method}) on task {outcome.task},",
         "written by `contirob tune` (contirob_gym.benchmark.tuning; docs/design.md §5).",
@@ -318,13 +415,31 @@ def write_tuned_config(
             f"{MIN_IMPROVEMENT:g} of the default: the default is kept."
         )
     header.append(f"Changed from the default: {', '.join(changed) if changed else 'nothing'}.")
-    data = {
-        "method": entry.method,
-        "description": description,
-        "settings": {k: _yaml_value(v) for k, v in outcome.best_settings.items()},
-    }
-    if entry.train is not None:
-        data["train"] = dict(entry.train)
+    settings = {k: _yaml_value(v) for k, v in chosen.items()}
+    train = dict(entry.train) if entry.train is not None else None
+    if trained:
+        full = (train or {}).get("total_timesteps")
+        header.append(
+            f"Each trial trained one model (seed {TUNING_TRAIN_SEED}) for {timesteps or full} "
+            f"env steps (full length {full}). Retrain: contirob train {entry.method} <this file>."
+        )
+        raw = yaml.safe_load(source.read_text()) or {}
+        raw_settings = raw.get("settings") or {}
+        for key in ("models_sha256", "model_sha256"):
+            settings.pop(key, None)
+        n_models = len(raw_settings.get("models") or [None])
+        models = [f"{source.stem}-tuned.seed{i}.zip" for i in range(n_models)]
+        settings["models"] = models
+        if "model" in settings:
+            settings["model"] = models[0]
+        train = {**(train or {}), **tuned_train}
+        if "n_steps" in train and "n_envs" in train:
+            train["batch_size"] = min(
+                int(train["batch_size"]), int(train["n_steps"] * train["n_envs"])
+            )
+    data = {"method": entry.method, "description": description, "settings": settings}
+    if train is not None:
+        data["train"] = {k: _yaml_value(v) for k, v in train.items()}
     text = "".join(f"# {line}\n" for line in header)
     text += yaml.safe_dump(data, sort_keys=False, default_flow_style=False)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -343,8 +458,16 @@ def tune(
     workers: int = 1,
     seed: int = 0,
     progress: bool = True,
+    timesteps: int | None = None,
 ) -> TuneOutcome:
     """Tune a method config's :attr:`search_space` on ``task``'s ``val`` split (module docstring).
+
+    A trained method (an RL policy, with a ``training_search_space``) is tuned the same way:
+    each Optuna trial trains one model with the trial's settings on the ``train`` split
+    (:func:`trained_entry`, seed :data:`TUNING_TRAIN_SEED` for every trial) for ``timesteps``
+    env steps (a training-length proxy; ``None``: the config's full length; how well a proxy
+    ranks settings as full training does is measured by :func:`proxy_rank_correlation`), and
+    the model is scored on ``val`` as above (one run per target: one model).
 
     Parameters
     ----------
@@ -367,6 +490,8 @@ def tune(
         Seed of the TPE sampler and of the runs (:func:`tuning_run_seed`).
     progress : bool
         Show a tqdm bar of the runs.
+    timesteps : int, optional
+        Training length of each trial of a trained method (ignored by the others).
 
     Returns
     -------
@@ -393,20 +518,31 @@ def tune(
     source = Path(method_config)
     entry = load_method_config(source)
     info = get_method(entry.method)
-    space = dict(info.cls.search_space)
+    space = tuning_space(info.cls)
+    trained = bool(getattr(info.cls, "training_search_space", {}))
     if not space:
         raise TuningError(f"method {entry.method!r} has nothing to tune (empty search_space)")
     if not info.budgeted:
         raise TuningError(f"method {entry.method!r} is an unbudgeted reference; it is not tuned")
+    if timesteps is not None and (not isinstance(timesteps, int) or timesteps < 1):
+        raise TuningError(f"timesteps must be an integer >= 1, got {timesteps!r}")
+    protocol = int(entry.settings.get("protocol", 2)) if trained else 2
     try:
-        get_task(task)
+        get_task(task, protocol)
     except ValueError as exc:
         raise TuningError(str(exc)) from None
-    n_val = len(get_task(task).targets(TUNING_SPLIT).ids)
+    if trained and task != entry.settings.get("task"):
+        raise TuningError(f"{source} trains on task {entry.settings.get('task')!r}, not {task!r}")
+    n_val = len(get_task(task, protocol).targets(TUNING_SPLIT).ids)
     if targets > n_val:
         raise TuningError(f"targets={targets} but the {task} val split has {n_val} shapes")
     base = dict(entry.settings)
-    n_runs = len(plan(entry, task, targets, repeats, budget, seed))
+    base_train = dict(entry.train or {})
+    if trained:
+        base.update({TRAIN_PREFIX + k: v for k, v in base_train.items()})
+        n_runs = targets  # one trained model: one run per target
+    else:
+        n_runs = len(plan(entry, task, targets, repeats, budget, seed))
     eff_repeats = n_runs // targets
 
     study_path, config_path, study_name = tuning_paths(source, task)
@@ -423,8 +559,11 @@ def tune(
         "seed": seed,
         "run_seed": tuning_run_seed(seed),
         "objective": OBJECTIVE,
-        "protocol": 2,
+        "protocol": protocol,
     }
+    if trained:
+        attrs.update({"base_settings": dict(entry.settings), "base_train": base_train,
+                      "timesteps": timesteps, "train_seed": TUNING_TRAIN_SEED})  # fmt: skip
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     storage = optuna.storages.RDBStorage(f"sqlite:///{study_path.resolve()}")
     # load first (to know how many trials are finished), then seed the sampler with that count
@@ -443,7 +582,7 @@ def tune(
         )
     study = optuna.load_study(study_name=study_name, storage=storage, sampler=sampler)
     if _needs_default(study):
-        fixed = {k: _yaml_value(base[k]) for k in space if base[k] is not None}
+        fixed = {k: _inside(_yaml_value(base[k]), space[k]) for k in space if base[k] is not None}
         study.enqueue_trial(fixed, user_attrs={DEFAULT_ATTR: True})
 
     runs = _Runs(workers)
@@ -466,14 +605,19 @@ def tune(
             settings = {**base, **{n: p.suggest(trial, n) for n, p in space.items()}}
         settings = {k: _yaml_value(v) for k, v in settings.items()}
         trial.set_user_attr("settings", settings)
-        try:
-            trial_entry = load_method_config(source, {k: settings[k] for k in space})
-        except ConfigError as exc:  # a combination the adapter rejects
-            trial.set_user_attr("error", str(exc))
-            raise _TrialFailed(str(exc)) from None
-        specs = plan(trial_entry, task, targets, repeats, budget, seed)
-        start = time.perf_counter()
-        results = runs(specs, lambda: bar.update(1))
+        with tempfile.TemporaryDirectory(prefix="contirob-tune-") as tmp:
+            start = time.perf_counter()
+            try:
+                if trained:
+                    values = {k: settings[k] for k in space}
+                    trial_entry = trained_entry(source, entry, values, Path(tmp), timesteps)
+                else:
+                    trial_entry = load_method_config(source, {k: settings[k] for k in space})
+            except (ConfigError, ValueError) as exc:  # a combination the adapter rejects
+                trial.set_user_attr("error", str(exc))
+                raise _TrialFailed(str(exc)) from None
+            specs = plan(trial_entry, task, targets, repeats, budget, seed, protocol)
+            results = runs(specs, lambda: bar.update(1))
         trial.set_user_attr("seconds", round(time.perf_counter() - start, 3))
         trial.set_user_attr("evaluations", int(sum(r.evaluations for r in results)))
         failed = [r for r in results if r.status != "ok"]
@@ -535,7 +679,16 @@ def tune(
     what = str(data.get("description") or entry.method)
     description = f"{what}; tuned on {task}/val"
     write_tuned_config(
-        config_path, entry, source, outcome, seed, targets, eff_repeats, budget, description
+        config_path,
+        entry,
+        source,
+        outcome,
+        seed,
+        targets,
+        eff_repeats,
+        budget,
+        description,
+        timesteps=timesteps if trained else None,
     )
     load_method_config(config_path)  # the written config must load
     return outcome
@@ -551,7 +704,7 @@ def _fmt(settings: dict, names: Sequence[str]) -> str:
 
 def summary(outcome: TuneOutcome) -> str:
     """The printed summary of a tuning."""
-    names = list(get_method(outcome.method).cls.search_space)
+    names = list(tuning_space(get_method(outcome.method).cls))
     delta = outcome.best_value - outcome.default_value
     lines = [
         f"## {outcome.study_name}: {outcome.n_trials} trials ({outcome.ran} run now, "
@@ -607,6 +760,9 @@ def main(argv: Sequence[str] | None = None, prog: str = "contirob tune") -> int:
                         "value")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of the sampler and of the runs (default: 0)")  # fmt: skip
+    parser.add_argument("--timesteps", type=int, default=None,
+                        help="training length of each trial of an RL method (a proxy for the "
+                        "full length; default: the config's total_timesteps)")  # fmt: skip
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = parser.parse_args(None if argv is None else list(argv))
     try:
@@ -620,6 +776,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "contirob tune") -> int:
             workers=args.workers,
             seed=args.seed,
             progress=not args.no_progress,
+            timesteps=args.timesteps,
         )
     except (ConfigError, TuningError) as exc:
         print(f"{prog}: {exc}", file=sys.stderr)
@@ -627,6 +784,101 @@ def main(argv: Sequence[str] | None = None, prog: str = "contirob tune") -> int:
     print()
     print(summary(outcome))
     return 0
+
+
+def rl_tune_main(argv: Sequence[str], prog: str, method: str) -> int:
+    """``contirob tune-ppo CONFIG``: :func:`tune` of an RL config on its own task with
+    ``tune-ppo``'s options (``--timesteps`` default a tenth of the full length)."""
+    from contirob_gym.commands.benchmark import tune_ppo_parser
+
+    args = tune_ppo_parser(prog).parse_args(list(argv))
+    try:
+        source = working_copy(resolve_config(args.config, "method"), args.out)
+        entry = load_method_config(source)
+        if entry.method != method:
+            raise TuningError(f"{source}: method must be {method!r}, got {entry.method!r}")
+        assert entry.train is not None  # a trained method's entry always has train settings
+        timesteps = int(args.timesteps or max(int(entry.train["total_timesteps"]) // 10, 1))
+        outcome = tune(source, entry.settings["task"], n_trials=args.trials,
+                       targets=args.targets, repeats=1, budget=args.budget, workers=1,
+                       seed=args.seed, progress=not args.no_progress,
+                       timesteps=timesteps)  # fmt: skip
+    except (ConfigError, TuningError) as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 2
+    print()
+    print(summary(outcome))
+    return 0
+
+
+def val_score(
+    method_config: str | Path,
+    values: dict,
+    timesteps: int | None,
+    targets: int = DEFAULT_TARGETS,
+    budget: int = DEFAULT_BUDGET,
+    seed: int = 0,
+) -> float:
+    """The tuning objective on ``val`` of an RL config with ``values`` (settings and
+    ``train.*``), one model trained for ``timesteps`` (``None``: full length) with
+    :data:`TUNING_TRAIN_SEED`: what one Optuna trial of :func:`tune` computes."""
+    source = Path(method_config)
+    entry = load_method_config(source)
+    protocol = int(entry.settings.get("protocol", 2))
+    with tempfile.TemporaryDirectory(prefix="contirob-proxy-") as tmp:
+        trial_entry = trained_entry(source, entry, values, Path(tmp), timesteps)
+        specs = plan(trial_entry, entry.settings["task"], targets, 1, budget, seed, protocol)
+        results = [_run(spec) for spec in specs]
+    failed = [r for r in results if r.status != "ok"]
+    if failed:
+        raise RuntimeError(f"{len(failed)} val run(s) failed; first:\n{failed[0].error}")
+    return objective_value(specs, results)
+
+
+def proxy_rank_correlation(
+    method_config: str | Path,
+    settings: Sequence[dict],
+    proxy_timesteps: int,
+    full_timesteps: int | None = None,
+    targets: int = DEFAULT_TARGETS,
+    budget: int = DEFAULT_BUDGET,
+    seed: int = 0,
+) -> dict:
+    """How well trainings of ``proxy_timesteps`` rank settings as full trainings do.
+
+    Each of ``settings`` (values of the method's tuning space: settings and ``train.*``) is
+    trained at both lengths and scored on ``val`` (:func:`val_score`); the agreement is
+    Spearman's rank correlation ``rho = 1 - 6 sum d_i^2 / (n (n^2 - 1))`` of the two score lists
+    (``scipy.stats.spearmanr``, with ties averaged). A proxy is fit for tuning only where ``rho``
+    is high (issue 22 item 3: measured and shown).
+
+    Parameters
+    ----------
+    method_config : str or Path
+        An RL method config (``ppo``, ``sac``).
+    settings : sequence of dict, at least 3
+        The settings compared.
+    proxy_timesteps : int
+        Training length of the proxy.
+    full_timesteps : int, optional
+        Full training length (default: the config's ``train.total_timesteps``).
+    targets, budget, seed
+        Of the ``val`` runs, as in :func:`tune`.
+
+    Returns
+    -------
+    dict
+        ``rho``, ``pvalue``, ``proxy`` and ``full`` (the scores, in the order of ``settings``).
+    """
+    from scipy.stats import spearmanr
+
+    if len(settings) < 3:
+        raise ValueError(f"a rank correlation needs at least 3 settings, got {len(settings)}")
+    proxy = [val_score(method_config, s, proxy_timesteps, targets, budget, seed) for s in settings]
+    full = [val_score(method_config, s, full_timesteps, targets, budget, seed) for s in settings]
+    result = spearmanr(proxy, full)
+    return {"rho": float(result.statistic), "pvalue": float(result.pvalue), "proxy": proxy,
+            "full": full}  # fmt: skip
 
 
 if __name__ == "__main__":  # pragma: no cover

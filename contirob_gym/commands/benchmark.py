@@ -1,7 +1,8 @@
-"""Parsers of ``contirob run``, ``train ppo``, ``train regressor`` and ``tune-ppo``.
+"""Parsers of ``contirob run``, ``train ppo|sac``, ``train regressor`` and ``tune-ppo``.
 
-Used by :mod:`contirob_gym.benchmark.cli`, :mod:`contirob_gym.benchmark.methods.amortised` and
-:mod:`contirob_gym.benchmark.methods.ppo`, which import the runner and the methods.
+Used by :mod:`contirob_gym.benchmark.cli`, :mod:`contirob_gym.benchmark.methods.amortised`,
+:mod:`contirob_gym.benchmark.methods._policy` and :mod:`contirob_gym.benchmark.tuning`, which
+import the runner and the methods.
 """
 
 from __future__ import annotations
@@ -58,15 +59,23 @@ def run_parser(prog: str = "contirob run") -> argparse.ArgumentParser:
     return parser
 
 
-def train_ppo_parser(prog: str = "contirob train ppo") -> argparse.ArgumentParser:
-    """The parser of ``contirob train ppo CONFIG``."""
+#: The RL methods of ``contirob train <method> CONFIG``, with a shipped config as example.
+POLICY_METHODS = {"ppo": ("PPO", "ppo, ppo-paper"), "sac": ("SAC", "protocol3/sac-paper")}
+
+
+def train_policy_parser(prog: str = "contirob train ppo") -> argparse.ArgumentParser:
+    """The parser of ``contirob train ppo|sac CONFIG`` (the method is the last word of
+    ``prog``)."""
+    word = prog.split()[-1]
+    name, example = POLICY_METHODS.get(word, (word.upper(), word))
     parser = argparse.ArgumentParser(
         prog=prog,
-        description="Train PPO on the train split of the config's task; writes the model, the "
-        "training curve (CSV) and the training cost (JSON) beside the config. A shipped config "
-        "of an installed package is first copied into --out (default: the current folder).",
+        description=f"Train {name} on the train split of the config's task, one model per "
+        "training seed (models[i] with train.seed + i); writes each model, its training curve "
+        "(CSV) and its training record (JSON) beside the config. A shipped config of an "
+        "installed package is first copied into --out (default: the current folder).",
     )
-    add_config_arguments(parser, "ppo, ppo-paper", "train")
+    add_config_arguments(parser, example, "train")
     parser.add_argument(
         "--timesteps",
         type=int,
@@ -75,6 +84,11 @@ def train_ppo_parser(prog: str = "contirob train ppo") -> argparse.ArgumentParse
     )
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return parser
+
+
+def train_ppo_parser(prog: str = "contirob train ppo") -> argparse.ArgumentParser:
+    """The parser of ``contirob train ppo CONFIG`` (:func:`train_policy_parser`)."""
+    return train_policy_parser(prog)
 
 
 def train_regressor_parser(prog: str = "contirob train regressor") -> argparse.ArgumentParser:
@@ -98,12 +112,13 @@ def tune_ppo_parser(prog: str = "contirob tune-ppo") -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog=prog,
         description="Tune PPO's learning_rate, n_steps, ent_coef and max_step on the val split "
-        "(never test): each Optuna trial trains one model for --timesteps on the train split "
-        "and scores it by the mean log10(fitness / optimum) over --targets val shapes at "
-        "--budget. The study is stored in configs/methods/tuned/<task>/<stem>.study.sqlite "
-        "(rerunning continues it); the best settings are written to "
-        "configs/methods/tuned/<task>/<stem>.yaml at full training length, to be retrained "
-        "with 'contirob train ppo' (three seeds).",
+        "(never test): 'contirob tune CONFIG --task <its task> --repeats 1' with these options. "
+        "Each Optuna trial (seeded TPE; trial 0 the config's own settings, kept unless a trial "
+        "beats it by more than 0.001) trains one model for --timesteps on the train split and "
+        "scores it by the mean log10(fitness / optimum) over --targets val shapes at --budget. "
+        "The study is stored in <config dir>/tuned/<task>/<stem>.study.sqlite (rerunning "
+        "continues it); the best settings are written to <config dir>/tuned/<task>/<stem>.yaml "
+        "at full training length, to be retrained with 'contirob train ppo' (three seeds).",
     )
     add_config_arguments(parser, "ppo-paper (protocol 2, with models)", "tune")
     parser.add_argument(

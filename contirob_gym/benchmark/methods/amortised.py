@@ -15,11 +15,12 @@ the same per-trial budget, with their training cost beside them.
   by ``contirob train regressor CONFIG`` (:func:`main`), one model per training seed. Repeat ``r``
   of a trial uses model ``r``, so the runner runs ``len(models)`` trials per target.
 
-The feature of a shape (:func:`shape_features`) is the 27-vector
-``(p(s_i) / (L sqrt 8), i = 1..8; t(L))`` of the sensed division points and the TCP vector,
-flattened (points first, ``x, y, z`` per point). It is scaled like the benchmark's residual, so
-the squared distance between two shapes' features is the fitness ``MSE1 + MSE2`` of one shape's
-sensed data measured against the other's.
+The learned models themselves live in :mod:`contirob_gym.learned`: the 27-feature of a shape
+(:func:`~contirob_gym.learned.features.shape_features`, scaled like the benchmark's residual), the
+look-up table (:mod:`~contirob_gym.learned.lookup`), the regressor's numpy inference
+(:mod:`~contirob_gym.learned.regressor`) and torch training
+(:mod:`~contirob_gym.learned.regressor_training`), and their training records
+(:class:`~contirob_gym.learned.records.TrainingRecord`). This module is the adapters over them.
 
 The learned start (clipped into the trial's box) is the first point evaluated: the first ask is
 ``Query(x0, jacobian=True)`` (:data:`~contirob_gym.kinematics.JACOBIAN_COST` evaluations; on a
@@ -55,183 +56,39 @@ and for ``nearest-neighbour`` the time to build its table, measured once by
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import functools
-import hashlib
-import itertools
 import json
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from contirob_gym.benchmark.methods._models import checked_sha256, file_sha256, record_path
 from contirob_gym.benchmark.methods.gradient import GaussNewton, GaussNewtonSettings, _Starts
 from contirob_gym.benchmark.protocol import Query, register
+from contirob_gym.learned.features import shape_features, task_of, training_pairs
+from contirob_gym.learned.lookup import LookupTable, lookup_table
+from contirob_gym.learned.records import TrainingRecord, checked_sha256, file_sha256, record_path
+from contirob_gym.learned.regressor import RegressorModel, load_model, model_sensing
+from contirob_gym.learned.regressor_training import RegressorTrainSettings, fit
 
 if TYPE_CHECKING:
-    import torch
-
     from contirob_gym.benchmark.config import MethodEntry
     from contirob_gym.benchmark.problem import SearchSpace
-    from contirob_gym.tasks import Sensing, Task
+    from contirob_gym.tasks import Sensing
 
-#: Length of a shape's feature vector: 8 division points x 3 and the TCP vector.
-FEATURE_DIM = 27
-#: Format tag stored in every regressor model file.
-MODEL_FORMAT = "contirob-regressor/1"
+# Imported from here by contirob_gym.tracking.trackers (shape_features, load_model, file_sha256)
+# and tests/test_sensing_contract.py (shape_features), besides this module's own use.
+__all__ = ["LENGTH_RTOL", "LookupTable", "NearestNeighbour", "NearestNeighbourSettings",
+           "Regressor", "RegressorModel", "RegressorSettings", "RegressorTrainSettings",
+           "file_sha256", "fit", "load_model", "lookup_table", "main", "record_table_cost",
+           "shape_features", "train", "training_pairs"]  # fmt: skip
+
 #: Relative tolerance on ``L`` when a trial's target is checked against the method's dataset.
 LENGTH_RTOL = 1e-9
-
-
-# -- features and data ------------------------------------------------------------------------
-
-
-def shape_features(points: np.ndarray, tcp: np.ndarray, length: float) -> np.ndarray:
-    """The feature vector of sensed shapes (see the module docstring).
-
-    Parameters
-    ----------
-    points : ndarray, shape (..., 8, 3)
-        Sensed division points.
-    tcp : ndarray, shape (..., 3)
-        TCP (unit tip tangent) vectors.
-    length : float
-        Backbone length ``L``.
-
-    Returns
-    -------
-    ndarray, shape (..., 27)
-        ``(points / (L sqrt 8)).reshape(..., 24)`` followed by ``tcp``.
-    """
-    p = np.asarray(points, dtype=np.float64)
-    t = np.asarray(tcp, dtype=np.float64)
-    if p.shape[-2:] != (8, 3) or t.shape[-1:] != (3,) or p.shape[:-2] != t.shape[:-1]:
-        raise ValueError(f"points must be (..., 8, 3) and tcp (..., 3), got {p.shape}, {t.shape}")
-    scaled = p.reshape(*p.shape[:-2], 24) / (float(length) * np.sqrt(8.0))
-    return np.concatenate([scaled, t], axis=-1)
-
-
-def _task(name: str) -> Task:
-    from contirob_gym.tasks import get_task
-
-    return get_task(name)
-
-
-def training_pairs(task_name: str, split: str) -> tuple[np.ndarray, np.ndarray]:
-    """Inputs and targets of the regressor on ``split`` (``"train"`` or ``"val"`` only).
-
-    Parameters
-    ----------
-    task_name : str
-        Protocol-2 task name.
-    split : str
-        ``"train"`` or ``"val"``; ``"test"`` is refused (nothing is ever fitted on it).
-
-    Returns
-    -------
-    X : ndarray, shape (n, 27)
-        :func:`shape_features` of the sensed shapes (:meth:`~contirob_gym.tasks.Task.reading`:
-        the task's noise model, one seeded draw per shape, and unsensed points as 0).
-    Y : ndarray, shape (n, 2K)
-        Reference-optimum coefficients, flat layout ``(c_x0..c_x{K-1}, c_y0..)``.
-    """
-    if split not in ("train", "val"):
-        raise ValueError(f"the regressor learns from 'train' and 'val' only, not {split!r}")
-    task = _task(task_name)
-    shapes = task.targets(split)
-    if not task.exact_sensing:
-        points = np.stack([task.reading(split, i) for i in range(len(shapes))])
-    else:
-        points = np.asarray(shapes.division_points)
-    X = shape_features(points, shapes.tcp, shapes.length)
-    coeffs = np.asarray(shapes.optimum(task.K).coeffs)
-    return X, coeffs.reshape(coeffs.shape[0], -1).astype(np.float64)
-
-
-@dataclass(frozen=True)
-class LookupTable:
-    """The ``train`` shapes of a task and their reference optima (read-only arrays).
-
-    Attributes
-    ----------
-    dataset, robot : str
-        Dataset and robot of the shapes.
-    K : int
-        Modes per axis of the optima.
-    length : float
-        Backbone length ``L`` of the shapes.
-    ids : ndarray, shape (n,)
-        Shape ids.
-    features : ndarray, shape (n, 27)
-        :func:`shape_features` of the noise-free shapes, as sensed (unsensed points read as 0).
-    coeffs : ndarray, shape (n, 2K)
-        Their reference-optimum coefficients (flat layout).
-    seconds : float
-        Wall time this process took to build the table.
-    sensing : Sensing
-        The sensing contract of the task the table was built for: its features hold the sensed
-        points only (unsensed ones 0). Part of the table's cache key.
-    """
-
-    dataset: str
-    robot: str
-    K: int
-    length: float
-    ids: np.ndarray
-    features: np.ndarray
-    coeffs: np.ndarray
-    seconds: float
-    sensing: Sensing
-
-    def nearest(self, feature: np.ndarray) -> int:
-        """Row of the table closest to ``feature`` ``(27,)`` (Euclidean; first on ties)."""
-        d2 = np.sum((self.features - np.asarray(feature, dtype=np.float64)) ** 2, axis=1)
-        return int(np.argmin(d2))
-
-
-def _build_table(task_name: str) -> LookupTable:
-    start = time.perf_counter()
-    task = _task(task_name)
-    shapes = task.targets("train")
-    points = np.asarray(shapes.division_points)
-    sensing = task.sensing
-    if sensing.partial:  # compare what is sensed: unsensed points read as 0
-        points = np.where(sensing.mask[:, None], points, 0.0)
-    features = shape_features(points, shapes.tcp, shapes.length)
-    coeffs = np.asarray(shapes.optimum(task.K).coeffs)
-    coeffs = np.array(coeffs.reshape(coeffs.shape[0], -1), dtype=np.float64)
-    for a in (features, coeffs):
-        a.flags.writeable = False
-    seconds = time.perf_counter() - start
-    return LookupTable(task.dataset, task.robot, task.K, float(shapes.length),
-                       shapes.ids, features, coeffs, seconds, sensing)  # fmt: skip
-
-
-def lookup_table(task_name: str) -> LookupTable:
-    """The look-up table of a task's ``train`` split, built once per process.
-
-    Memoised in the one dataset cache (:func:`contirob_gym.datasets.cached`, so a different
-    data folder gets its own) under the task's dataset, robot, ``K`` and sensing key
-    (:attr:`~contirob_gym.tasks.Sensing.key`): tasks on the same shapes that sense differently
-    (``helical`` senses every point, ``sparse`` and ``fewer`` only some) never share a table.
-    """
-    from contirob_gym.datasets import cached
-
-    task = _task(task_name)
-    key = ("amortised.lookup_table", task.dataset, task.robot, task.K, task.sensing.key)
-    return cached(key, lambda: _build_table(task_name))
-
-
-def cost_path(model: str | Path) -> Path:
-    """Where the training cost of a model file is written: its training record
-    ``<model stem>.training.json`` (:func:`~contirob_gym.benchmark.methods._models.record_path`)."""
-    return record_path(model)
 
 
 # -- the shared LM refinement -----------------------------------------------------------------
@@ -310,7 +167,7 @@ class _AmortisedLM(GaussNewton):
 # -- nearest neighbour ------------------------------------------------------------------------
 
 
-def _check_task(name: str) -> None:
+def _checktask_of(name: str) -> None:
     from contirob_gym.tasks import TASKS
 
     if name not in TASKS:
@@ -336,7 +193,7 @@ class NearestNeighbourSettings(GaussNewtonSettings):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _check_task(self.task)
+        _checktask_of(self.task)
 
 
 @register("nearest-neighbour", "LM from the optimum of the closest train shape (look-up table)")
@@ -423,169 +280,11 @@ class RegressorSettings(GaussNewtonSettings):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _check_task(self.task)
+        _checktask_of(self.task)
         if not self.models:
             raise ValueError("models must name at least one model file")
         if self.models_sha256 is not None and len(self.models_sha256) != len(self.models):
             raise ValueError("models_sha256 must have one entry per model")
-
-
-@dataclass(frozen=True)
-class RegressorTrainSettings:
-    """Training settings of the regressor (``train`` of its method config).
-
-    Attributes
-    ----------
-    seeds : list of int
-        Training seed of each model (``seeds[i]`` trains ``models[i]``).
-    hidden : list of int
-        Widths of the hidden layers (ReLU).
-    epochs : int
-        Maximum full-batch Adam epochs.
-    lr : float
-        Adam learning rate.
-    weight_decay : float
-        Adam's L2 weight decay.
-    patience : int
-        Stop when the ``val`` loss has not improved for this many epochs (the best epoch's
-        weights are kept).
-    torch_threads : int
-        Torch intra-op threads while training (fixed, for reproducible sums).
-    """
-
-    seeds: list[int] = field(default_factory=lambda: [0, 1, 2])
-    hidden: list[int] = field(default_factory=lambda: [128, 128])
-    epochs: int = 300
-    lr: float = 1e-2
-    weight_decay: float = 0.0
-    patience: int = 50
-    torch_threads: int = 1
-
-    def __post_init__(self) -> None:
-        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
-            raise ValueError(f"seeds must be distinct and non-empty, got {self.seeds}")
-        if not self.hidden or min(self.hidden) < 1:
-            raise ValueError(f"hidden widths must be >= 1, got {self.hidden}")
-        for name in ("epochs", "patience", "torch_threads"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if not self.lr > 0 or self.weight_decay < 0:
-            raise ValueError(f"lr must be > 0 and weight_decay >= 0, got {self.lr}, "
-                             f"{self.weight_decay}")  # fmt: skip
-
-
-@dataclass(frozen=True)
-class RegressorModel:
-    """A trained regressor, evaluated in numpy (float64; no torch state is touched per trial).
-
-    Attributes
-    ----------
-    task, dataset, robot : str
-        What it was trained on.
-    K : int
-        Modes per axis of its outputs.
-    length : float
-        ``L`` of its dataset.
-    layers : tuple of (ndarray (out, in), ndarray (out,))
-        Weights and biases; ReLU between layers.
-    x_mean, x_std : ndarray, shape (27,)
-        Input standardisation.
-    y_mean, y_std : ndarray, shape (2K,)
-        Output standardisation.
-    """
-
-    task: str
-    dataset: str
-    robot: str
-    K: int
-    length: float
-    layers: tuple
-    x_mean: np.ndarray
-    x_std: np.ndarray
-    y_mean: np.ndarray
-    y_std: np.ndarray
-
-    def predict(self, features: np.ndarray) -> np.ndarray:
-        """Coefficients ``(n, 2K)`` for features ``(n, 27)`` (or ``(2K,)`` for ``(27,)``)."""
-        h = (np.asarray(features, dtype=np.float64) - self.x_mean) / self.x_std
-        for i, (W, b) in enumerate(self.layers):
-            h = h @ W.T + b
-            if i < len(self.layers) - 1:
-                h = np.maximum(h, 0.0)
-        return h * self.y_std + self.y_mean
-
-
-def _to_model(payload: dict) -> RegressorModel:
-    if payload.get("format") != MODEL_FORMAT:
-        raise ValueError(f"not a regressor model (format {payload.get('format')!r})")
-    state = payload["state_dict"]
-    n_layers = len(payload["hidden"]) + 1
-    layers = []
-    for i in range(n_layers):
-        W = state[f"net.{2 * i}.weight"].double().numpy()
-        b = state[f"net.{2 * i}.bias"].double().numpy()
-        layers.append((W, b))
-    stats = {k: payload[k].double().numpy() for k in ("x_mean", "x_std", "y_mean", "y_std")}
-    return RegressorModel(payload["task"], payload["dataset"], payload["robot"], int(payload["K"]),
-                          float(payload["length"]), tuple(layers), **stats)  # fmt: skip
-
-
-def _read_only_copy(a: np.ndarray) -> np.ndarray:
-    out = np.array(a, dtype=np.float64, copy=True)
-    out.flags.writeable = False
-    return out
-
-
-def _model_copy(m: RegressorModel) -> RegressorModel:
-    """``m`` with fresh read-only copies of every array (nothing shared with ``m``)."""
-    layers = tuple((_read_only_copy(W), _read_only_copy(b)) for W, b in m.layers)
-    return dataclasses.replace(
-        m,
-        layers=layers,
-        x_mean=_read_only_copy(m.x_mean),
-        x_std=_read_only_copy(m.x_std),
-        y_mean=_read_only_copy(m.y_mean),
-        y_std=_read_only_copy(m.y_std),
-    )
-
-
-@functools.lru_cache(maxsize=16)
-def _load_model_cached(path: str, sha256: str) -> RegressorModel:
-    import torch
-
-    data = Path(path).read_bytes()
-    if hashlib.sha256(data).hexdigest() != sha256:
-        raise ValueError(f"model file {path} changed since the config was loaded")
-    with open(path, "rb") as fh:
-        payload = torch.load(fh, map_location="cpu", weights_only=True)
-    return _model_copy(_to_model(payload))
-
-
-def load_model(path: str, sha256: str) -> RegressorModel:
-    """The model at ``path`` (read and checked once per path and hash; refuses a file that
-    changed).
-
-    Every call returns its own read-only copies of the weights and standardisation arrays, so
-    no caller can change the model another caller (or a later call) gets, even by setting an
-    array writeable again. :func:`load_model.cache_clear` empties the cache.
-    """
-    return _model_copy(_load_model_cached(path, sha256))
-
-
-load_model.cache_clear = _load_model_cached.cache_clear  # type: ignore[attr-defined]
-
-
-def model_sensing(model: RegressorModel, path: str) -> Sensing:
-    """The sensing contract a regressor model was trained on: that of its recorded task
-    (``ValueError`` when the task is not a protocol-2 task)."""
-    from contirob_gym.tasks import TASKS
-
-    if model.task not in TASKS:
-        raise ValueError(
-            f"model {path} records task {model.task!r}, which is not a protocol-2 task: its "
-            f"sensing is unknown; valid tasks: {sorted(TASKS)}"
-        )
-    return TASKS[model.task].sensing
 
 
 @register("regressor", "LM from an MLP's prediction of the optimum (one model per train seed)")
@@ -618,7 +317,7 @@ class Regressor(_AmortisedLM):
                 )
             sha = file_sha256(path)
         self._model = load_model(str(path), sha)
-        task = _task(settings.task)
+        task = task_of(settings.task)
         m = self._model
         if (m.dataset, m.robot, m.K) != (task.dataset, task.robot, task.K):
             raise ValueError(
@@ -676,7 +375,7 @@ class Regressor(_AmortisedLM):
         shas = settings.get("models_sha256") or [None] * len(models)
         seconds = []
         for model, sha in zip(models, shas, strict=True):
-            path = cost_path(model)
+            path = record_path(model)
             if not path.is_file():
                 raise FileNotFoundError(
                     f"{path}: no training cost; train with `contirob train regressor CONFIG`"
@@ -691,122 +390,6 @@ class Regressor(_AmortisedLM):
 
 
 # -- training ---------------------------------------------------------------------------------
-
-
-@contextlib.contextmanager
-def deterministic_torch(threads: int) -> Iterator[None]:
-    """Run the block with deterministic torch algorithms on ``threads`` intra-op threads,
-    restoring both process-wide settings afterwards (also when it raises)."""
-    import torch
-
-    from contirob_gym.benchmark.methods.ppo import torch_threads
-
-    previous = torch.are_deterministic_algorithms_enabled()
-    torch.use_deterministic_algorithms(True)
-    try:
-        with torch_threads(threads):
-            yield
-    finally:
-        torch.use_deterministic_algorithms(previous)
-
-
-def _mlp(n_in: int, hidden: list[int], n_out: int, generator: torch.Generator) -> torch.nn.Module:
-    """``Sequential(Linear, ReLU, ..., Linear)`` in float32, initialised like ``nn.Linear`` but
-    from ``generator`` (the global torch RNG is never used)."""
-    import math
-
-    import torch
-    from torch import nn
-
-    widths = [n_in, *hidden, n_out]
-    mods: list[nn.Module] = []
-    for i, (a, b) in enumerate(itertools.pairwise(widths)):
-        lin = nn.Linear(a, b)
-        with torch.no_grad():
-            nn.init.kaiming_uniform_(lin.weight, a=math.sqrt(5), generator=generator)
-            nn.init.uniform_(lin.bias, -1 / math.sqrt(a), 1 / math.sqrt(a), generator=generator)
-        mods.append(lin)
-        if i < len(widths) - 2:
-            mods.append(nn.ReLU())
-
-    class MLP(nn.Module):
-        def __init__(self) -> None:
-            super().__init__()
-            self.net = nn.Sequential(*mods)
-
-        def forward(self, x: torch.Tensor) -> torch.Tensor:
-            return self.net(x)
-
-    return MLP()
-
-
-def fit(task_name: str, seed: int, t: RegressorTrainSettings) -> tuple[dict, dict]:
-    """Train one regressor on ``task_name``'s ``train`` split, early stopping on ``val``.
-
-    Full-batch Adam on the MSE of the standardised outputs; the weights of the epoch with the
-    lowest ``val`` loss are kept. Deterministic for a seed on CPU (seeded torch generator,
-    deterministic algorithms, ``t.torch_threads`` threads).
-
-    Parameters
-    ----------
-    task_name : str
-        Protocol-2 task.
-    seed : int
-        Training seed (initial weights).
-    t : RegressorTrainSettings
-        Size and optimiser settings (``t.seeds`` is not used here).
-
-    Returns
-    -------
-    payload : dict
-        What :func:`torch.save` writes (weights, standardisation, task facts).
-    info : dict
-        ``epochs``, ``best_epoch``, ``train_loss``, ``val_loss`` (standardised MSE at the best
-        epoch), ``n_train``, ``n_val``.
-    """
-    import torch
-
-    task = _task(task_name)
-    Xtr, Ytr = training_pairs(task_name, "train")
-    Xva, Yva = training_pairs(task_name, "val")
-    x_mean, x_std = Xtr.mean(axis=0), np.maximum(Xtr.std(axis=0), 1e-8)
-    y_mean, y_std = Ytr.mean(axis=0), np.maximum(Ytr.std(axis=0), 1e-8)
-
-    def tensor(a: np.ndarray) -> torch.Tensor:
-        return torch.as_tensor(np.asarray(a, dtype=np.float32))
-
-    xtr, ytr = tensor((Xtr - x_mean) / x_std), tensor((Ytr - y_mean) / y_std)
-    xva, yva = tensor((Xva - x_mean) / x_std), tensor((Yva - y_mean) / y_std)
-    with deterministic_torch(t.torch_threads):
-        gen = torch.Generator().manual_seed(int(seed))
-        net = _mlp(FEATURE_DIM, list(t.hidden), Ytr.shape[1], gen)
-        opt = torch.optim.Adam(net.parameters(), lr=t.lr, weight_decay=t.weight_decay)
-        best = (np.inf, 0, np.inf, {k: v.clone() for k, v in net.state_dict().items()})
-        epoch = 0
-        for epoch in range(1, t.epochs + 1):
-            opt.zero_grad()
-            loss = torch.mean((net(xtr) - ytr) ** 2)
-            loss.backward()
-            opt.step()
-            with torch.no_grad():
-                val = float(torch.mean((net(xva) - yva) ** 2))
-            if val < best[0]:
-                with torch.no_grad():
-                    train_loss = float(torch.mean((net(xtr) - ytr) ** 2))
-                best = (val, epoch, train_loss, {k: v.clone() for k, v in net.state_dict().items()})
-            elif epoch - best[1] >= t.patience:
-                break
-    val_loss, best_epoch, train_loss, state = best
-    payload = {
-        "format": MODEL_FORMAT, "task": task.name, "dataset": task.dataset, "robot": task.robot,
-        "K": int(task.K), "length": float(task.targets("train").length),
-        "hidden": [int(h) for h in t.hidden], "seed": int(seed), "state_dict": state,
-        "x_mean": tensor(x_mean), "x_std": tensor(x_std),
-        "y_mean": tensor(y_mean), "y_std": tensor(y_std),
-    }  # fmt: skip
-    info = {"epochs": epoch, "best_epoch": best_epoch, "train_loss": train_loss,
-            "val_loss": val_loss, "n_train": len(Xtr), "n_val": len(Xva)}  # fmt: skip
-    return payload, info
 
 
 def train(
@@ -840,15 +423,14 @@ def train(
         path = Path(model)
         path.parent.mkdir(parents=True, exist_ok=True)
         torch.save(payload, path)
-        cost = {
-            "method": "regressor", "task": s.task, "split": "train", "early_stopping": "val",
-            "config": str(config_path), "model": path.name, "model_sha256": file_sha256(path),
-            "seed": int(seed), "wall_time_s": wall, "timesteps": 0, "evaluations": 0,
-            **info, "train": {**asdict(t), "seeds": [int(seed)]}, "device": "cpu",
-            "torch_threads": t.torch_threads, "versions": package_versions(),
-        }  # fmt: skip
-        cpath = cost_path(path)
-        cpath.write_text(json.dumps(cost, indent=2, sort_keys=True) + "\n")
+        extra = {"early_stopping": "val", "config": str(config_path), "model": path.name,
+                 **info, "train": {**asdict(t), "seeds": [int(seed)]}, "device": "cpu",
+                 "torch_threads": t.torch_threads}  # fmt: skip
+        record = TrainingRecord(what="regressor", task=s.task, split="train", seed=int(seed),
+                                timesteps=0, evaluations=0, wall_time_s=wall,
+                                versions=package_versions(), model_sha256=file_sha256(path),
+                                extra=extra)  # fmt: skip
+        cpath = record.write(record_path(path))
         log(f"model: {path} (seed {seed}, {info['epochs']} epochs, best {info['best_epoch']}, "
             f"val loss {info['val_loss']:.4g}, {wall:.2f} s)")  # fmt: skip
         log(f"training cost: {cpath}")
@@ -869,13 +451,12 @@ def record_table_cost(
         raise ValueError(f"{config_path}: settings.cost_file is not set; nothing to record")
     clear_cache()  # time the build from the archive, as a fresh process does
     table = lookup_table(s.task)
-    cost = {
-        "method": "nearest-neighbour", "task": s.task, "split": "train",
-        "config": str(config_path), "wall_time_s": table.seconds, "timesteps": 0,
-        "evaluations": 0, "shapes": len(table.ids), "versions": package_versions(),
-    }  # fmt: skip
-    path = Path(s.cost_file)
-    path.write_text(json.dumps(cost, indent=2, sort_keys=True) + "\n")
+    record = TrainingRecord(
+        what="nearest-neighbour", task=s.task, split="train", seed=None, timesteps=0,
+        evaluations=0, wall_time_s=table.seconds, versions=package_versions(),
+        extra={"config": str(config_path), "shapes": len(table.ids)},
+    )  # fmt: skip
+    path = record.write(s.cost_file)
     log(f"table: {len(table.ids)} train shapes of {s.task!r} in {table.seconds:.3f} s")
     log(f"training cost: {path}")
     return path
