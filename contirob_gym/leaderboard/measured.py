@@ -538,7 +538,6 @@ def _header(title: str, data_line: str) -> list[str]:
         "## Task",
         "",
         data_line,
-        "",
     ]
 
 
