@@ -174,4 +174,5 @@ nav:
       - benchmark: api/benchmark.md
       - tracking: api/tracking.md
       - leaderboard: api/leaderboard.md
+      - protocols.protocol3: api/protocol3.md
   - Changelog: changelog.md
