@@ -153,7 +153,8 @@ nav:
       - sparse: leaderboards/sparse.md
       - fewer: leaderboards/fewer.md
       - ContinuumFit-v0 (protocol 1): leaderboards/ContinuumFit-v0.md
-      - tracking: leaderboards/tracking.md
+      - tracking (version 2): leaderboards/tracking-v2.md
+      - tracking (version 1): leaderboards/tracking.md
   - Design contract: design.md
   - API reference:
       - api/index.md
