@@ -426,6 +426,7 @@ from contirob_gym.kinematics.evaluator import (  # noqa: E402  (needs the names 
     bare_kernels,
     division_poses_jacobian,
     evaluate,
+    evaluate_tangent,
     residual_jacobian_unchecked,
     sum_of_squares,
 )
@@ -447,6 +448,7 @@ __all__ = [
     "division_poses",
     "division_poses_jacobian",
     "evaluate",
+    "evaluate_tangent",
     "forward_kinematics",
     "legacy_grasshopper_points",
     "residual_jacobian_unchecked",

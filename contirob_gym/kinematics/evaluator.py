@@ -368,3 +368,71 @@ def bare_kernels(
         "forward": lambda: _kernels.integrate(c, length, total, per),
         "jacobian": lambda: _kernels.residual_jacobian(c, q, t, length, total, per),
     }
+
+
+def evaluate_tangent(
+    coeffs: np.typing.ArrayLike,
+    ideal_points: np.typing.ArrayLike,
+    ideal_tcp: np.typing.ArrayLike,
+    length: float = 1.0,
+    n_segments: int = DEFAULT_SEGMENTS,
+    *,
+    K: int | None = None,
+) -> Evaluation:
+    """:func:`evaluate` with ``jacobian=True`` by the protocol-3 kernel (benchmark protocol 3).
+
+    The residuals, points, TCP vectors, MSE1 and MSE2 equal :func:`evaluate`'s bit for bit; the
+    Jacobian is the same exact derivative of the discrete Magnus map computed with fused
+    multiply-adds and a lane width chosen for the instruction set
+    (:mod:`contirob_gym.kinematics._tangent`), so its last bits differ from
+    ``evaluate(..., jacobian=True)`` (about 1e-15 relative). Its cost in evaluations is
+    :data:`contirob_gym.protocols.protocol3.costs.JACOBIAN_COST_BY_K`.
+
+    Parameters
+    ----------
+    coeffs : array_like, shape (..., 2, K) or (..., 2K)
+    ideal_points : array_like, shape (..., 8, 3)
+    ideal_tcp : array_like, shape (..., 3)
+        Broadcast against the coefficients' batch.
+    length, n_segments, K
+        As :func:`evaluate`.
+
+    Returns
+    -------
+    Evaluation
+        With ``jacobian`` of shape ``(..., 27, 2K)``.
+    """
+    from contirob_gym.kinematics import _tangent
+
+    q = check_array(ideal_points, "ideal_points", (N_DIVISIONS, 3))
+    t_ideal = check_array(ideal_tcp, "ideal_tcp", (3,))
+    c, length, per, total = _division_grid(coeffs, length, N_DIVISIONS, n_segments, K)
+    batch_shape = np.broadcast_shapes(c.shape[:-2], q.shape[:-2], t_ideal.shape[:-1])
+    n_modes = c.shape[-1]
+    n_batch = int(np.prod(batch_shape, dtype=np.int64))
+    cb = np.broadcast_to(c, (*batch_shape, 2, n_modes)).reshape(n_batch, 2, n_modes)
+    qb = np.ascontiguousarray(np.broadcast_to(q, (*batch_shape, N_DIVISIONS, 3)))
+    tb = np.ascontiguousarray(np.broadcast_to(t_ideal, (*batch_shape, 3)))
+    n_par = 2 * n_modes
+    out_res = np.empty((n_batch, N_RESIDUALS))
+    out_jac = np.empty((n_batch, N_RESIDUALS, n_par))
+    out_pts = np.empty((n_batch, N_DIVISIONS, 3))
+    out_tcp = np.empty((n_batch, 3))
+    out_s1 = np.empty(n_batch)
+    out_s2 = np.empty(n_batch)
+    weight = np.full((1, N_DIVISIONS), 1.0 / (length * np.sqrt(N_DIVISIONS)))
+    _tangent._tangent_residual_jacobian(
+        np.ascontiguousarray(cb[:, 0, :].T), np.ascontiguousarray(cb[:, 1, :].T),
+        qb.reshape(n_batch, N_DIVISIONS, 3), tb.reshape(n_batch, 3),
+        np.broadcast_to(weight, (n_batch, N_DIVISIONS)), length, total, per,
+        _kernels.gauss_basis(total, n_modes), _kernels.magnus_basis(total, n_modes),
+        out_res, out_jac, out_pts, out_tcp, out_s1, out_s2,
+    )  # fmt: skip
+    return Evaluation(
+        mse1=out_s1.reshape(batch_shape) / (N_DIVISIONS * length * length),
+        mse2=out_s2.reshape(batch_shape),
+        residuals=out_res.reshape(*batch_shape, N_RESIDUALS),
+        jacobian=out_jac.reshape(*batch_shape, N_RESIDUALS, n_par),
+        points=out_pts.reshape(*batch_shape, N_DIVISIONS, 3),
+        tcp=out_tcp.reshape(*batch_shape, 3),
+    )
