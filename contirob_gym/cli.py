@@ -98,6 +98,10 @@ COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
         "contirob_gym.leaderboard:main",
         "Regenerate the leaderboard tables from the committed raw results.",
     ),
+    ("verify",): (
+        "contirob_gym.protocols.protocol3.verify:main",
+        "Re-evaluate a seeded sample of a protocol-3 raw file's rows independently of the run.",
+    ),
     ("report",): (
         "contirob_gym.report:main",
         "Write the PNG figures of a run folder.",
