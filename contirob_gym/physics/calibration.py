@@ -340,6 +340,10 @@ class Calibration:
     ) -> CalibrationReport:
         """Predict other configurations and score them against their measured markers.
 
+        The prediction uses the calibration's gravity and (tilted) base pose: the measurements
+        must be in the same frame as the calibration's (a ``Measurements``' own base pose is
+        not used).
+
         Parameters
         ----------
         measurements : array_like, shape (n, M, 3), or Measurements
@@ -347,10 +351,6 @@ class Calibration:
             arc lengths and offsets as the calibration).
         tensions : array_like, shape (n, n_tendons)
             Their tensions [N].
-
-        The prediction uses the calibration's gravity and (tilted) base pose: the measurements
-        must be in the same frame as the calibration's (a ``Measurements``' own base pose is
-        not used).
 
         Returns
         -------
