@@ -268,13 +268,16 @@ def tuning_space(cls: type[Optimizer]) -> dict[str, Param]:
     return {**cls.search_space, **getattr(cls, "training_search_space", {})}
 
 
-def _inside(value: object, param: Param) -> object:
-    """``value`` clipped into a numeric ``param``'s range, as the default trial records it for
-    the sampler (PPO's ``ent_coef`` 0 on a log range); the trial itself runs the config's
-    exact value."""
-    if param.kind == "categorical" or not isinstance(value, int | float):
-        return value
-    return type(value)(min(max(value, param.low), param.high))
+def _recordable(value: object, param: Param) -> bool:
+    """Whether the default trial can record ``value`` as ``param`` for the sampler: not null and
+    inside its range or choices. The default trial runs the config's exact settings either way;
+    a value outside (PPO's ``ent_coef`` 0 on a log range) stays out of its parameters, as a null
+    one does."""
+    if value is None:
+        return False
+    if param.kind == "categorical":
+        return value in param.choices
+    return isinstance(value, int | float) and param.low <= value <= param.high
 
 
 def _split(values: dict) -> tuple[dict, dict]:
@@ -582,7 +585,7 @@ def tune(
         )
     study = optuna.load_study(study_name=study_name, storage=storage, sampler=sampler)
     if _needs_default(study):
-        fixed = {k: _inside(_yaml_value(base[k]), space[k]) for k in space if base[k] is not None}
+        fixed = {k: _yaml_value(base[k]) for k in space if _recordable(base[k], space[k])}
         study.enqueue_trial(fixed, user_attrs={DEFAULT_ATTR: True})
 
     runs = _Runs(workers)
@@ -599,7 +602,7 @@ def tune(
         if trial.user_attrs.get(DEFAULT_ATTR):
             settings = dict(base)
             for name, param in space.items():  # record the fixed values (null ones stay out)
-                if base[name] is not None:
+                if _recordable(base[name], param):
                     param.suggest(trial, name)
         else:
             settings = {**base, **{n: p.suggest(trial, n) for n, p in space.items()}}
