@@ -155,6 +155,8 @@ nav:
       - ContinuumFit-v0 (protocol 1): leaderboards/ContinuumFit-v0.md
       - tracking (version 2): leaderboards/tracking-v2.md
       - tracking (version 1): leaderboards/tracking.md
+      - soromox-tentacle representation: leaderboards/soromox-tentacle-representation.md
+      - soromox-tentacle prediction: leaderboards/soromox-tentacle-prediction.md
   - Design contract: design.md
   - API reference:
       - api/index.md
