@@ -7,13 +7,18 @@ evaluates here after the step (so one step is one counted evaluation). It
 
 - refuses any evaluation past the budget (:class:`BudgetExceeded`),
 - counts evaluations,
-- keeps the best-so-far curve (each improvement of ``MSE1 + MSE2``, with the evaluation index),
+- keeps the best-so-far curve (each improvement of ``MSE1 + MSE2``, with the evaluation index)
+  and, beside it, the fitness the method saw at each of its points
+  (:attr:`CountedProblem.seen_curve`),
 - keeps the best candidate (lowest ``MSE1 + MSE2``, earliest on ties): the trial's result,
 - keeps every generation's population for population methods.
 
 On a noisy task the method's problem is the sensed reading; the best candidate is chosen by what
 the method sees, and the curve and result record its *true* ``MSE1``, ``MSE2`` and fitness
-against the noise-free ``truth`` (docs/design.md §5: scored against the noise-free truth).
+against the noise-free ``truth`` (docs/design.md §5: scored against the noise-free truth). The
+seen fitness of every curve point is kept apart (:attr:`CountedProblem.seen_curve`): protocol 3
+scores optimisation on it at every rung (:func:`contirob_gym.benchmark.runner.trial_result`);
+protocols 1 and 2 do not record it.
 """
 
 from __future__ import annotations
@@ -52,6 +57,16 @@ class CountedProblem:
         Maximum number of evaluations (``None``: unlimited, for reference methods).
     truth : ShapeFitProblem or None
         The noise-free problem the trial is scored against (``None``: ``problem`` itself).
+
+    Attributes
+    ----------
+    curve : list of (int, float, float, float)
+        Best-so-far curve ``(evaluations, fitness, MSE1, MSE2)`` against the truth, one point per
+        improvement of the fitness the method sees.
+    seen_curve : list of float
+        The fitness the method saw (``MSE1 + MSE2`` of ``problem``: the reading on a noisy task)
+        at each point of :attr:`curve`, same length; non-increasing. On a noise-free task it
+        equals the curve's fitness.
     """
 
     problem: ShapeFitProblem
@@ -63,6 +78,7 @@ class CountedProblem:
     best_x: np.ndarray | None = None
     best_mse: tuple[float, float] = (np.nan, np.nan)
     curve: list[tuple[int, float, float, float]] = field(default_factory=list)
+    seen_curve: list[float] = field(default_factory=list)
     generations: list[Generation] = field(default_factory=list)
 
     def __post_init__(self) -> None:
@@ -120,6 +136,7 @@ class CountedProblem:
                 self.best_fitness = t1 + t2
                 at = self.used + (i + 1) * cost
                 self.curve.append((at, t1 + t2, t1, t2))
+                self.seen_curve.append(self.best_seen)
         self.used += X.shape[0] * cost
 
     def add_generation(self, X: np.ndarray, F: np.ndarray | None = None) -> None:

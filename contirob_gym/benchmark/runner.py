@@ -99,7 +99,18 @@ class TrialSpec:
 
 @dataclass
 class TrialResult:
-    """What a trial records (docs/design.md §5); ``status`` is ``"ok"`` or ``"failed"``."""
+    """What a trial records (docs/design.md §5); ``status`` is ``"ok"`` or ``"failed"``.
+
+    ``fitness``, ``mse1`` and ``mse2`` are the result's against the truth. ``curve`` is the
+    best-so-far curve, one ``(evaluations, fitness, mse1, mse2)`` point per improvement of what
+    the method sees; ``mse1`` and ``mse2`` are always the truth's, and ``fitness`` is
+
+    - protocols 1 and 2: the truth's, ``mse1 + mse2``;
+    - protocol 3: the fitness the method *saw* (on a noisy task its candidate's fitness on the
+      reading, non-increasing along the curve; on a noise-free task the same value as
+      ``mse1 + mse2``), so that the optimisation score can be read at every rung of one trial
+      (:mod:`contirob_gym.protocols.protocol3.scoring`); the truth's fitness is ``mse1 + mse2``.
+    """
 
     key: str
     status: str
@@ -344,8 +355,23 @@ def run_in_process(spec: TrialSpec) -> TrialResult:
 def trial_result(
     spec: TrialSpec, counted: CountedProblem, optimum: float, wall: float
 ) -> TrialResult:
-    """The ``ok`` result of a finished trial, read off its counter (``counted.best_x`` set)."""
+    """The ``ok`` result of a finished trial, read off its counter (``counted.best_x`` set).
+
+    From protocol 3 on, each curve point's fitness is the one the method saw
+    (:attr:`CountedProblem.seen_curve`, see :class:`TrialResult`).
+    """
     assert counted.best_x is not None
+    curve = list(counted.curve)
+    if spec.protocol >= 3:
+        if len(counted.seen_curve) != len(curve):
+            raise RuntimeError(
+                f"trial {spec.key!r}: {len(counted.seen_curve)} seen values for "
+                f"{len(curve)} curve points (the counter's record is inconsistent)"
+            )
+        curve = [
+            (n, seen, m1, m2)
+            for (n, _, m1, m2), seen in zip(curve, counted.seen_curve, strict=True)
+        ]
     return TrialResult(
         key=spec.key,
         status="ok",
@@ -356,7 +382,7 @@ def trial_result(
         optimum=optimum,
         evaluations=counted.used,
         wall_time=wall,
-        curve=list(counted.curve),
+        curve=curve,
         generations=[
             (g.index, g.evaluations, g.X.tolist(), g.F.tolist()) for g in counted.generations
         ],

@@ -13,7 +13,14 @@ Every statistic comes from :mod:`contirob_gym.scoring`. Two layouts, by the run'
   the leaderboard (:func:`contirob_gym.scoring.score_entry`): targets, information class, median
   and IQM fitness with the bootstrap CI over targets, median ``log10(fitness / optimum)``,
   success and solved fractions, RMS backbone error (mm), tip-direction error (degrees) and the
-  evaluations to success.
+  evaluations to success;
+- protocol 3: per method label and rung, the protocol-3 board's row
+  (:func:`contirob_gym.protocols.protocol3.board.rung_rows`, scored by
+  :mod:`contirob_gym.protocols.protocol3.scoring`): the optimisation score read off the curve of
+  the fitness the method saw (median ``log10`` ratio over targets with its bootstrap CI; on a
+  noisy task against the in-box optimum of each reading), success and solved fractions, RMS
+  backbone error against the truth and its reference (the estimation floor on a noisy task),
+  rows ranked with shared ranks (:mod:`contirob_gym.protocols.protocol3.ranking`).
 
 Unbudgeted reference rows are listed last. Timings are a separate table, so the results table
 is identical across executors and reruns.
@@ -224,6 +231,92 @@ def _summarise_v2(
     return out
 
 
+# --- protocol 3 ----------------------------------------------------------------------------------
+
+
+def _seen_results(task: Any, split: str, rows: list[dict]) -> dict[str, float]:
+    """The fitness each ``ok`` trial's method saw of its result, by key: recomputed from its
+    coefficients on the reading of a noisy task (the truth's fitness otherwise)."""
+    from contirob_gym.protocols.protocol3.scoring import score_trials
+
+    ok = [r for r in rows if r["status"] == "ok"]
+    if not ok:
+        return {}
+    s = score_trials(
+        task,
+        split,
+        [r["target_id"] for r in ok],
+        [r["fitness"] for r in ok],
+        [r["mse1"] for r in ok],
+        [r["mse2"] for r in ok],
+        np.array([json.loads(r["coeffs"]) for r in ok], dtype=np.float64),
+        np.array([r["evaluations"] for r in ok]),
+        [r["optimum"] for r in ok],
+    )
+    return {r["key"]: float(v) for r, v in zip(ok, s.objective, strict=True)}
+
+
+def _summarise_v3(
+    rows: list[dict], curves: Mapping[str, list] | None, budgets: Sequence[int]
+) -> list[dict]:
+    from contirob_gym.protocols.protocol3.board import Trial, rank, rung_rows
+    from contirob_gym.protocols.protocol3.tasks import TASKS
+
+    if not rows:
+        return []
+    task = TASKS[rows[0]["task"]]
+    split = rows[0]["split"]
+    seen = _seen_results(task, split, rows) if curves is None else {}
+    by_label: dict[str, list[Trial]] = defaultdict(list)
+    for r in rows:
+        _, _, budgeted, own = _method_facts(r)
+        ok = r["status"] == "ok"
+        curve = None if curves is None else curves.get(r["key"])
+        if ok and curve is None:  # no curve given: the result at the trial's own budget
+            curve = [(r["evaluations"], seen[r["key"]], r["mse1"], r["mse2"])]
+        by_label[r["label"]].append(
+            Trial(
+                label=r["label"],
+                method=r["method"],
+                target_id=r["target_id"],
+                status=r["status"],
+                budget=r["budget"],
+                own_budget=own,
+                budgeted=budgeted,
+                optimum=r["optimum"] if ok else math.nan,
+                evaluations=r["evaluations"],
+                curve=[tuple(p) for p in curve] if ok and curve else [],
+            )
+        )
+    ladder = sorted({*budgets, *(r["budget"] for r in rows if r["budget"] is not None)})
+    if curves is None:
+        ladder = sorted({r["budget"] for r in rows if r["budget"] is not None})
+    out = []
+    for rung in ladder:
+        at = [row for label in sorted(by_label)
+              if (row := rung_rows(task, split, by_label[label], rung)) is not None]  # fmt: skip
+        for b in rank(at) if at else []:
+            out.append(
+                {
+                    "label": b.label,
+                    "budget": rung,
+                    "rank": b.rank,
+                    "information": b.information + (" (amortised)" if b.amortised else ""),
+                    "trials": b.trials,
+                    "failed": b.failed,
+                    "targets": b.targets,
+                    "log10_ratio": b.median,
+                    "ci": b.ci,
+                    "success": b.success,
+                    "solved": b.solved,
+                    "rms_mm": b.rms_mm,
+                    "floor_rms_mm": b.floor_rms_mm,
+                    "evaluations": b.evaluations,
+                }
+            )
+    return out
+
+
 # --- public --------------------------------------------------------------------------------------
 
 
@@ -240,19 +333,21 @@ def summarise(
     ----------
     rows : list of dict
         Trial rows of a run (:meth:`RunStore.trials`).
-    protocol : {1, 2}
+    protocol : {1, 2, 3}
         The run's benchmark protocol (the layout of the module docstring).
     curves : mapping, optional
-        Protocol 2: best-so-far curve per trial key (:func:`read_curves`), to read every rung of
-        ``budgets``; without it each trial is scored at its own budget only.
+        Protocols 2 and 3: best-so-far curve per trial key (:func:`read_curves`), to read every
+        rung of ``budgets``; without it each trial is scored at its own budget only.
     budgets : sequence of int, optional
-        Protocol 2: the rungs (default :data:`contirob_gym.scoring.BUDGETS`; each trial's own
+        Protocols 2 and 3: the rungs (default :data:`contirob_gym.scoring.BUDGETS`; each trial's own
         budget is added).
     """
     if protocol == 1:
         return _summarise_v1(rows)
+    if protocol == 3:
+        return _summarise_v3(rows, curves, tuple(budgets or scoring.BUDGETS))
     if protocol != 2:
-        raise ValueError(f"protocol must be 1 or 2, got {protocol!r}")
+        raise ValueError(f"protocol must be 1, 2 or 3, got {protocol!r}")
     return _summarise_v2(rows, curves, tuple(budgets or scoring.BUDGETS))
 
 
@@ -279,6 +374,8 @@ def results_table(
                 f"| {_fmt(s['evaluations'], '.0f')} |"
             )
         return "\n".join(lines)
+    if protocol == 3:
+        return _table_v3(stats)
     head = ("| method | budget | trials | failed | targets | information | median MSE1+MSE2 "
             "| IQM [95% CI over targets] | median log10(f/opt) | success | solved | RMS mm "
             "| tip ° | evals to success | evals to solved |")  # fmt: skip
@@ -293,6 +390,23 @@ def results_table(
             f"| {_fmt(s['log10_ratio'], '.2f')} | {pct['success']} | {pct['solved']} "
             f"| {_fmt(s['rms_mm'])} | {_fmt(s['tip_deg'])} | {_runs(s['evals_to_success'])} "
             f"| {_runs(s['evals_to_solved'])} |"
+        )
+    return "\n".join(lines)
+
+
+def _table_v3(stats: list[dict]) -> str:
+    head = ("| # | method | budget | trials | failed | targets | information "
+            "| median log10(f/f*) [95% CI] | success | solved | RMS mm | reference RMS mm "
+            "| evaluations |")  # fmt: skip
+    lines = [head, "|" + "---|" * 13]
+    for s in stats:
+        pct = {k: "-" if s[k] is None else f"{100 * s[k]:.0f}%" for k in ("success", "solved")}
+        ci = "" if s["ci"] is None else f" [{s['ci'][0]:.2f}, {s['ci'][1]:.2f}]"
+        lines.append(
+            f"| {s['rank']} | {s['label']} | {s['budget']} | {s['trials']} | {s['failed']} "
+            f"| {s['targets']} | {s['information']} | {_fmt(s['log10_ratio'], '.2f')}{ci} "
+            f"| {pct['success']} | {pct['solved']} | {_fmt(s['rms_mm'])} "
+            f"| {_fmt(s['floor_rms_mm'])} | {_fmt(s['evaluations'], '.0f')} |"
         )
     return "\n".join(lines)
 

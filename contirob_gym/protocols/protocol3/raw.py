@@ -9,21 +9,30 @@ records, so that any row can be re-evaluated (``contirob verify``,
 
 - ``coeffs``: the trial's final coefficients, ``2K`` ``repr`` floats separated by spaces, flat
   layout ``(c_x0, .., c_x{K-1}, c_y0, .., c_y{K-1})``;
-- ``curve``: its best-so-far curve, one ``evaluations fitness mse1 mse2`` point per improvement
-  (space-separated, ``repr`` floats), points separated by ``;``.
+- ``curve``: its best-so-far curve against the truth, one ``evaluations fitness mse1 mse2``
+  point per improvement of what the method saw (space-separated, ``repr`` floats, ``fitness =
+  mse1 + mse2``), points separated by ``;``;
+- ``seen``: on a task whose readings are noisy
+  (:func:`~contirob_gym.protocols.protocol3.scoring.scores_estimation`), the fitness the method
+  saw (its candidate's fitness on the reading) at each curve point, ``repr`` floats separated
+  by spaces, non-increasing: what the optimisation score is read from at every rung
+  (:func:`seen_curve`). Empty on a noise-free task, where the method sees the truth and the
+  curve's own fitness is what it saw.
 
-Both are empty on a ``failed`` row. The ``protocol`` column reads :data:`PROTOCOL`. A name ending
-in ``.gz`` is written and read gzip-compressed (``mtime`` 0, so the bytes depend on the rows
-only). Rows are exported from a run store (:func:`run_rows`: the protocol-2 columns by
-:func:`contirob_gym.leaderboard.export_v2.trial_row`, the coefficients and the curve from the
-store's ``TrialResult``) and read back strictly (:func:`read_raw`): every problem is a
-:class:`~contirob_gym.leaderboard._common.RawResultsError` naming ``file:line``. Values round-trip
-exactly.
+All three are empty on a ``failed`` row. The ``protocol`` column reads :data:`PROTOCOL`. A name
+ending in ``.gz`` is written and read gzip-compressed (``mtime`` 0, so the bytes depend on the
+rows only). Rows are exported from a run store (:func:`run_rows`: the protocol-2 columns by
+:func:`contirob_gym.leaderboard.export_v2.trial_row`, the coefficients, the curve and the seen
+fitness from the store's ``TrialResult``, whose protocol-3 curve carries the seen fitness in
+place of the truth's, :class:`~contirob_gym.benchmark.runner.TrialResult`) and read back
+strictly (:func:`read_raw`): every problem is a
+:class:`~contirob_gym.leaderboard._common.RawResultsError` naming ``file:line``. Values
+round-trip exactly.
 
 This module checks the format (parsable values, ``2K`` coefficients, a curve of increasing
-evaluation counts); whether the values are *right* (re-evaluated coefficients, budget, a
-non-increasing curve ending at the fitness, the dataset's optimum) is what ``contirob verify``
-checks.
+evaluation counts, one non-increasing seen value per curve point); whether the values are
+*right* (re-evaluated coefficients, budget, a non-increasing curve ending at the fitness, the
+dataset's optimum) is what ``contirob verify`` checks.
 """
 
 from __future__ import annotations
@@ -56,15 +65,18 @@ __all__ = [
     "format_curve",
     "parse_coeffs",
     "parse_curve",
+    "parse_seen",
     "read_raw",
     "run_rows",
+    "seen_curve",
     "write_raw",
 ]
 
 #: The protocol's name in the ``protocol`` column.
 PROTOCOL = "contirob-bench-v3"
-#: Columns of a protocol-3 raw file: protocol 2's, then ``coeffs`` and ``curve``, then ``error``.
-COLUMNS: tuple[str, ...] = (*raw_v2.COLUMNS[:-1], "coeffs", "curve", "error")
+#: Columns of a protocol-3 raw file: protocol 2's, then ``coeffs``, ``curve`` and ``seen``, then
+#: ``error``.
+COLUMNS: tuple[str, ...] = (*raw_v2.COLUMNS[:-1], "coeffs", "curve", "seen", "error")
 #: Fields every row must give.
 REQUIRED = raw_v2.REQUIRED
 #: Fields an ``ok`` row must give.
@@ -127,8 +139,41 @@ def parse_curve(text: str, where: str) -> list[tuple[int, float, float, float]]:
     return out
 
 
+def format_seen(seen: list[float]) -> str:
+    """The ``seen`` field: ``repr`` floats separated by spaces."""
+    return " ".join(repr(float(v)) for v in seen)
+
+
+def parse_seen(text: str, n_points: int, where: str) -> list[float]:
+    """The values of a ``seen`` field, checked: one finite value ``>= 0`` per curve point
+    (``n_points``), non-increasing."""
+    values = [_float(v, "seen", where) for v in text.split(" ")]
+    if len(values) != n_points:
+        raise RawResultsError(f"{where}: seen has {len(values)} values for {n_points} curve points")
+    if min(values) < 0:
+        raise RawResultsError(f"{where}: seen has a negative value")
+    for k in range(1, len(values)):
+        if values[k] > values[k - 1]:
+            raise RawResultsError(
+                f"{where}: seen increases at curve point {k} ({values[k - 1]!r} -> "
+                f"{values[k]!r}): it is a best-so-far value"
+            )
+    return values
+
+
+def seen_curve(row: dict) -> list[tuple[int, float, float, float]]:
+    """The curve of an ``ok`` row with each point's fitness the one the method saw
+    (``(evaluations, seen fitness, truth mse1, truth mse2)``): the ``seen`` values where the
+    row has them, else the curve's own fitness (noise-free task)."""
+    curve = row["curve"]
+    seen = row.get("seen")
+    if seen is None:
+        return list(curve)
+    return [(n, s, m1, m2) for (n, _, m1, m2), s in zip(curve, seen, strict=True)]
+
+
 def _parse(col: str, text: str, where: str) -> object:
-    if col in ("coeffs", "curve"):
+    if col in ("coeffs", "curve", "seen"):
         return text or None
     return raw_v2._parse(col, text, where)
 
@@ -145,8 +190,11 @@ def _check(row: dict, where: str, first: dict) -> None:
                 raise RawResultsError(f"{where}: an ok row needs {col}")
         row["coeffs"] = parse_coeffs(row["coeffs"], row["K"], where)
         row["curve"] = parse_curve(row["curve"], where)
+        if row["seen"] is not None:
+            row["seen"] = parse_seen(row["seen"], len(row["curve"]), where)
     elif row["status"] == "failed":
-        given = [c for c in (*raw_v2.RESULT_FIELDS, "coeffs", "curve") if row[c] is not None]
+        fields = (*raw_v2.RESULT_FIELDS, "coeffs", "curve", "seen")
+        given = [c for c in fields if row[c] is not None]
         if given:
             raise RawResultsError(f"{where}: a failed row has no result, but {given[0]} is given")
     else:
@@ -178,8 +226,9 @@ def read_raw(path: str | Path) -> RawFile:
     -------
     RawFile
         Rows as dicts of typed values (``coeffs``: list of ``2K`` floats, ``curve``: list of
-        ``(evaluations, fitness, mse1, mse2)``, both ``None`` on a failed row) and the file line
-        of every row.
+        ``(evaluations, fitness, mse1, mse2)``, ``seen``: list of floats, one per curve point,
+        or ``None`` on a noise-free task; all ``None`` on a failed row) and the file line of
+        every row.
 
     Raises
     ------
@@ -232,8 +281,9 @@ def write_raw(
 ) -> Path:
     """Write a protocol-3 raw file (rows sorted; ``header``: comment lines; gzip for ``.gz``).
 
-    ``rows`` hold ``coeffs`` as a list of floats and ``curve`` as a list of points (or
-    ``None``), as :func:`run_rows` gives them and :func:`read_raw` returns them.
+    ``rows`` hold ``coeffs`` as a list of floats, ``curve`` as a list of points and ``seen`` as
+    a list of floats (or ``None``), as :func:`run_rows` gives them and :func:`read_raw` returns
+    them.
     """
     path = Path(path)
     buf = io.StringIO()
@@ -251,6 +301,8 @@ def write_raw(
                 fields.append(format_coeffs(v))
             elif c == "curve" and v is not None:
                 fields.append(format_curve(v))
+            elif c == "seen" and v is not None:
+                fields.append(format_seen(v))
             else:
                 fields.append(format_value(v))
         writer.writerow(fields)
@@ -266,8 +318,11 @@ def run_rows(run_dir: str | Path, store: RunStore) -> tuple[list[dict], list[dic
     """Raw rows and invocations of an open protocol-3 run store.
 
     The protocol-2 columns come from :func:`contirob_gym.leaderboard.export_v2.trial_row` (the
-    same scoring of the curve, the same checks of the stored optimum against the dataset), with
-    ``protocol`` set to :data:`PROTOCOL`; ``coeffs`` and ``curve`` are the store's.
+    same scoring of the truth's curve, the same checks of the stored optimum against the
+    dataset), with ``protocol`` set to :data:`PROTOCOL`; ``coeffs`` are the store's. The store's
+    protocol-3 curve holds ``(evaluations, seen fitness, mse1, mse2)``: ``curve`` is its truth
+    form ``(evaluations, mse1 + mse2, mse1, mse2)`` (the observer's own sum) and ``seen`` its
+    seen fitness on a noisy task (``None`` on a noise-free one, where the two are equal).
 
     Raises
     ------
@@ -276,6 +331,8 @@ def run_rows(run_dir: str | Path, store: RunStore) -> tuple[list[dict], list[dic
     """
     from contirob_gym.leaderboard.export import ExportError
     from contirob_gym.leaderboard.export_v2 import trial_row
+    from contirob_gym.protocols.protocol3.scoring import scores_estimation
+    from contirob_gym.protocols.protocol3.tasks import TASKS
 
     trials = store.trials()
     if not trials:
@@ -283,10 +340,16 @@ def run_rows(run_dir: str | Path, store: RunStore) -> tuple[list[dict], list[dic
     rows = []
     for t in trials:
         ok = t["status"] == "ok"
-        curve = [tuple(p) for p in store.curve(t["key"])] if ok else []
-        row = trial_row(t, curve, None, f"{run_dir}: trial {t['key']!r}")
+        where = f"{run_dir}: trial {t['key']!r}"
+        if t["task"] not in TASKS:
+            raise ExportError(f"{where}: task {t['task']!r} is not a protocol-3 task")
+        stored = [tuple(p) for p in store.curve(t["key"])] if ok else []
+        curve = [(int(n), m1 + m2, m1, m2) for n, _, m1, m2 in stored]
+        row = trial_row(t, curve, None, where)
         row["protocol"] = PROTOCOL
         row["coeffs"] = json.loads(t["coeffs"]) if ok else None
         row["curve"] = curve if ok else None
+        noisy = scores_estimation(TASKS[t["task"]])
+        row["seen"] = [float(p[1]) for p in stored] if ok and noisy else None
         rows.append(row)
     return rows, store.invocations()
