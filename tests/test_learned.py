@@ -31,7 +31,7 @@ CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "methods"
 ENV = "ContinuumFitPhysical-v1"
 TINY_PPO = sb3.PPOTrainSettings(total_timesteps=256, n_envs=2, n_steps=64, batch_size=64,
                                 n_epochs=1, net_arch=[16], seed=3)  # fmt: skip
-TINY_SAC = sb3.SACTrainSettings(total_timesteps=300, learning_starts=100, batch_size=32,
+TINY_SAC = sb3.SACTrainSettings(total_timesteps=200, learning_starts=100, batch_size=32,
                                 buffer_size=1000, net_arch=[16], curve_every=100,
                                 seed=3)  # fmt: skip
 

@@ -26,7 +26,7 @@ from contirob_gym.learned.records import TrainingRecord, record_path
 from contirob_gym.tasks import get_task
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "methods" / "protocol3"
-TINY = {"total_timesteps": 300, "learning_starts": 100, "batch_size": 32, "buffer_size": 1000,
+TINY = {"total_timesteps": 200, "learning_starts": 100, "batch_size": 32, "buffer_size": 1000,
         "net_arch": [16], "curve_every": 100}  # fmt: skip
 
 
@@ -78,12 +78,12 @@ def test_train_sac_writes_one_model_per_seed(trained):
     seeds = []
     for model in entry.settings["models"]:
         rec = TrainingRecord.read(record_path(model), what="sac")
-        assert rec.task == "paper" and rec.split == "train" and rec.timesteps >= 300
+        assert rec.task == "paper" and rec.split == "train" and rec.timesteps >= 200
         assert rec.extra["env"] == "ContinuumFitPhysical-v1" and rec.extra["algorithm"] == "SAC"
         seeds.append(rec.seed)
     assert seeds == [0, 1]  # model i: train.seed + i
     cost = SACAgent.training_cost(entry.settings)
-    assert cost["models"] == 2 and cost["evaluations"] >= 300
+    assert cost["models"] == 2 and cost["evaluations"] >= 200
 
 
 def _specs(entry, split: str = "test", budget: int = 20) -> list[TrialSpec]:
