@@ -123,6 +123,7 @@ PARSERS: dict[tuple[str, ...], str] = {
     ("train", "sac"): "contirob_gym.commands.benchmark:train_policy_parser",
     ("train", "regressor"): "contirob_gym.commands.benchmark:train_regressor_parser",
     ("tune-ppo",): "contirob_gym.commands.benchmark:tune_ppo_parser",
+    ("verify",): "contirob_gym.commands.verify:verify_parser",
 }
 
 
