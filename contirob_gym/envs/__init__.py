@@ -48,6 +48,13 @@ except for its entry points (each an :class:`AliasCreator`), which first warn
 ``DeprecationWarning`` (:func:`alias_message`: the alias, the id it makes, and the ``-v1`` id to
 upgrade to), as ``gymnasium.make`` of the ``...Physical-v0`` id does.
 
+Any of these ids also takes ``target=TargetReading(points, tcp, length)`` (:class:`TargetReading`):
+the env then fits that one target, given as data, and loads no dataset for it, knows no optimum
+and never terminates by itself (it truncates at the step limit). Benchmark protocol 3 makes its
+policy methods' envs so, in isolated workers that hold a target's reading only
+(:mod:`contirob_gym.protocols.protocol3.isolation`); without ``target`` every id behaves as
+registered.
+
 The tracking envs are :class:`ContinuumTrackEnv` with constructor keywords, registered here too
 (with :class:`ContinuumTrackVectorEnv` as their vector entry point, and without a step limit:
 an episode ends with its trajectory). They are listed in :data:`TRACK_VARIANTS`, not in
@@ -77,6 +84,7 @@ from gymnasium.envs.registration import load_env_creator
 if TYPE_CHECKING:
     from contirob_gym.envs.continuum_fit import ContinuumFitEnv
     from contirob_gym.envs.continuum_track import ContinuumTrackEnv
+    from contirob_gym.envs.reading import TargetReading
     from contirob_gym.envs.track_vector import ContinuumTrackVectorEnv
     from contirob_gym.envs.vector import ContinuumFitVectorEnv
     from contirob_gym.tasks import Task
@@ -88,6 +96,7 @@ _CLASSES = {
     "ContinuumFitVectorEnv": "contirob_gym.envs.vector",
     "ContinuumTrackEnv": "contirob_gym.envs.continuum_track",
     "ContinuumTrackVectorEnv": "contirob_gym.envs.track_vector",
+    "TargetReading": "contirob_gym.envs.reading",
 }
 
 
@@ -111,6 +120,7 @@ __all__ = [
     "ContinuumFitVectorEnv",
     "ContinuumTrackEnv",
     "ContinuumTrackVectorEnv",
+    "TargetReading",
     "alias_entry_point",
     "alias_message",
     "protocol1_env",

@@ -26,6 +26,7 @@ import numba
 import numpy as np
 
 from contirob_gym.datasets import ShapeSet
+from contirob_gym.envs.reading import TargetReading
 from contirob_gym.kinematics import N_DIVISIONS, fused
 from contirob_gym.tasks import Sensing, Task
 
@@ -104,6 +105,7 @@ class EnvConfig:
     n_segments: int
     sensing_mode: str = "legacy"
     sensing: Sensing = field(default_factory=Sensing)
+    target: TargetReading | None = None
 
     @property
     def per_target(self) -> bool:
@@ -155,17 +157,35 @@ class Batch:
         (``info["target_id"]``).
     obs : ndarray of float32, shape (n, 54 + 2K)
         Observations (see the env's Observation Space table).
+    shapes : ShapeSet or None
+        The split the episodes draw from; ``None`` for a target given as data
+        (``config.target``, a :class:`~contirob_gym.envs.reading.TargetReading`): then the one
+        target is its reading (true and seen points alike, no sensor noise), no dataset is
+        loaded, the optimum is unknown (``nan``) and no row ever succeeds.
     """
 
     def __init__(self, config: EnvConfig, n: int, n_threads: int = 1) -> None:
         self.config = config
-        self.shapes = shapes = load_targets(config.task, config.split)
         self.K = K = config.task.K
-        self.length = float(shapes.length)
-        self.n_targets = len(shapes)
-        self.target_ids = np.array([str(i) for i in shapes.ids.tolist()], dtype=object)
-        self.ideal_points = np.ascontiguousarray(shapes.division_points, dtype=np.float64)
-        self.ideal_tcp = np.ascontiguousarray(shapes.tcp, dtype=np.float64)
+        reading = config.target
+        self.shapes: ShapeSet | None
+        if reading is None:
+            self.shapes = shapes = load_targets(config.task, config.split)
+            self.length = float(shapes.length)
+            self.n_targets = len(shapes)
+            self.target_ids = np.array([str(i) for i in shapes.ids.tolist()], dtype=object)
+            self.ideal_points = np.ascontiguousarray(shapes.division_points, dtype=np.float64)
+            self.ideal_tcp = np.ascontiguousarray(shapes.tcp, dtype=np.float64)
+        else:
+            self.shapes = None
+            self.length = reading.length
+            self.n_targets = 1
+            self.target_ids = np.array([reading.target_id], dtype=object)
+            points = np.array(reading.points[None], dtype=np.float64)
+            if config.sensing_mode == "task" and config.sensing.partial:
+                points[:, ~config.sensing.mask] = 0.0  # unsensed points read as 0 (Task.reading)
+            self.ideal_points = points
+            self.ideal_tcp = np.array(reading.tcp[None], dtype=np.float64)
         if self.ideal_points.shape != (self.n_targets, N_DIVISIONS, 3):
             raise ValueError(
                 f"task {config.task.name!r}: division_points must have shape "
@@ -177,7 +197,10 @@ class Batch:
                 f"task {config.task.name!r}/{config.split}: ideal points reach {extent:.3g} L "
                 f"from the base; at most {MAX_TARGET_EXTENT} L fits the observation space"
             )
-        self.optimum = np.ascontiguousarray(shapes.optimum(K).fitness, dtype=np.float64)
+        if reading is None:
+            self.optimum = np.ascontiguousarray(shapes.optimum(K).fitness, dtype=np.float64)
+        else:  # a reading carries no optimum: whoever holds it decides success
+            self.optimum = np.full(1, np.nan)
         lo, hi = config.task.bounds()
         # rows: lower and upper bounds, centre, half-width, reciprocal half-width
         half = 0.5 * (hi - lo)
@@ -186,11 +209,13 @@ class Batch:
         self.actions = np.zeros((n, 2 * K))
         self.act = np.zeros(n, dtype=np.bool_)
         self.true = np.zeros((n, N_DIVISIONS, 3))
-        separate = config.sensor_noise > 0 or config.per_target
+        # a target given as data is seen as given: the reading is both what the reward and the
+        # info's fitness compare with (the truth is not here), and no noise is drawn
+        separate = (config.sensor_noise > 0 or config.per_target) and reading is None
         self.seen = np.zeros((n, N_DIVISIONS, 3)) if separate else self.true
         # the task's readings of every target (sensing="task" on a task not exactly sensed)
         self.readings: np.ndarray | None = None
-        if config.per_target:
+        if config.per_target and reading is None:
             readings = np.stack([config.task.reading(config.split, i) for i in range(len(shapes))])
             readings.flags.writeable = False
             self.readings = readings
@@ -205,7 +230,9 @@ class Batch:
         self.target = np.zeros(n, dtype=np.int64)
         self.obs = np.zeros((n, obs_size(K)), dtype=np.float32)
         self.stride = -(-config.n_segments // N_DIVISIONS)
-        self.noise_scale = 0.0 if config.per_target else config.sensor_noise * self.length
+        self.noise_scale = (
+            0.0 if config.per_target or reading is not None else config.sensor_noise * self.length
+        )
         self.basis = fused.gauss_basis(self.stride * N_DIVISIONS, K)
 
     # ------------------------------------------------------------------ reset
@@ -298,6 +325,8 @@ class Batch:
         opt = self.optimum[tids]
         self.state[rows, _BEST] = np.inf
         self.state[rows, _THRESH] = self.config.success_factor * opt + self.config.success_atol
+        if self.config.target is not None:  # no optimum: the env never succeeds by itself
+            self.state[rows, _THRESH] = -np.inf
         self.state[rows, _OPT] = opt
         self.evals[rows] = 0
         self.success[rows] = False
@@ -320,6 +349,8 @@ class Batch:
         ``actions`` ``(n, 2K)`` (checked) defaults to the :attr:`actions` buffer.
         """
         kernel = fused.advance_parallel if self.n_chunks > 1 else fused.advance
+        refit = self.partial and self.config.target is not None
+        best = self.state[:, _BEST].copy() if refit else None
         kernel(
             self.coeffs,
             self.actions if actions is None else actions,
@@ -344,6 +375,18 @@ class Batch:
         )
         if self.partial:
             self._sensed_mse1()
+        if best is not None:
+            self._reading_fitness(best)
+
+    def _reading_fitness(self, best: np.ndarray) -> None:
+        """A partially sensed target given as data: every row's fitness (and the acting rows'
+        best fitness, ``best`` ``(n,)`` as before the step) on the reading, ``MSE1 + MSE2``
+        with ``MSE1`` over the sensed points, the only fitness the env can compute (the
+        kernel's counts the unsensed points, read as 0)."""
+        state = self.state
+        fit = state[:, _MSE1] + state[:, _MSE2]
+        state[:, _FIT] = fit
+        state[:, _BEST] = np.where(self.act, np.minimum(best, fit), best)
 
     def _sensed_mse1(self) -> None:
         """On a partial-sensing task: every row's ``MSE1`` (what the reward sees) as the mean
@@ -492,12 +535,15 @@ def make_config(
     success_atol: float,
     n_segments: int,
     sensing: str = "legacy",
+    target: TargetReading | None = None,
 ) -> EnvConfig:
     """Validate the env's constructor arguments (``ValueError`` naming the argument).
 
     ``sensing`` (:data:`SENSING_MODES`) decides what the env honours of the task's sensing
     contract (:attr:`Task.sensing <contirob_gym.tasks.Task.sensing>`); a task the chosen mode
     cannot honour is refused, never silently observed otherwise (:func:`resolve_sensing`).
+    ``target`` (a :class:`~contirob_gym.envs.reading.TargetReading`) is observed exactly as
+    given, so a mode that would draw sensor noise on it (``sensor_noise > 0``) is refused.
     """
     from contirob_gym.datasets import SPLITS
     from contirob_gym.tasks import get_task
@@ -519,6 +565,18 @@ def make_config(
     factor = _finite_float(success_factor, "success_factor", 1.0)
     atol = _finite_float(success_atol, "success_atol", 0.0)
     seen, noise, factor, atol = resolve_sensing(task, sensing, noise, factor, atol)
+    if target is not None:
+        if not isinstance(target, TargetReading):
+            raise ValueError(
+                f"target must be None or a contirob_gym.envs.TargetReading, got "
+                f"{type(target).__name__}"
+            )
+        if seen.model == "per-step":
+            raise ValueError(
+                f"target is a reading, observed as given, but sensor_noise={noise!r} with "
+                "sensing='legacy' would add fresh noise to it: pass sensing='task' (a noisy "
+                "task's reading is the target's one fixed reading)"
+            )
     return EnvConfig(
         task=task,
         split=split,
@@ -530,6 +588,7 @@ def make_config(
         n_segments=n_segments,
         sensing_mode=sensing,
         sensing=seen,
+        target=target,
     )
 
 

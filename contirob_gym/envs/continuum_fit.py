@@ -18,6 +18,7 @@ from contirob_gym.tasks import Task
 
 if TYPE_CHECKING:
     from contirob_gym.datasets import ShapeSet
+    from contirob_gym.envs.reading import TargetReading
     from contirob_gym.envs.rendering import ShapeRenderer
 
 #: Frames per second of rendered episodes (``RecordVideo`` uses it).
@@ -83,6 +84,10 @@ class ContinuumFitEnv(gym.Env[np.ndarray, np.ndarray]):
     the task, the target's split and id, the same at every step and in every episode), with the
     unsensed division points of a partial-sensing task (`sparse`, `fewer`) observed as 0.
 
+    With `target=TargetReading(points, tcp, length)` indices 0 .. 23 are `points / L` as given
+    (unsensed points of a partial-sensing task with `sensing="task"` observed as 0) and
+    48 .. 50 are `tcp`; no noise is ever drawn on them.
+
     ## Rewards
 
     After the action, with $p$ the model points, $q$ the ideal points the observation shows and
@@ -105,6 +110,11 @@ class ContinuumFitEnv(gym.Env[np.ndarray, np.ndarray]):
     `str(env.unwrapped.targets.ids[target_index])`, the id the benchmark records) and `coeffs` (the
     current coefficients, flat, float64).
 
+    With `target=` (a target given as data) the env knows only the reading: the reward is as
+    above, `fitness` and `best_fitness` are the fitness on the reading (`fitness == -reward`),
+    `optimum` is `nan` (unknown), `is_success` is always `False`, `target_index` is 0 and
+    `target_id` is the reading's `target_id` label.
+
     ## Starting State
 
     `reset` draws, in this order from the env's generator: the ideal shape uniformly from the
@@ -114,7 +124,8 @@ class ContinuumFitEnv(gym.Env[np.ndarray, np.ndarray]):
     from the straight backbone. Reset options: `target_index` (int index into the split) and
     `start` (`"zeros"`, `"random"` or explicit coefficients of shape `(2K,)` or `(2, K)` inside
     the box); any other key raises `ValueError` listing the valid ones. The option's former name
-    `target_id` still works the same and warns `DeprecationWarning`.
+    `target_id` still works the same and warns `DeprecationWarning`. With `target=` the split is
+    the one reading: `target_index` 0.
 
     ## Episode End
 
@@ -122,7 +133,9 @@ class ContinuumFitEnv(gym.Env[np.ndarray, np.ndarray]):
       the reference optimum by default, with a 1e-6 floor for the synthetic task's zero optima).
       With `sensing="task"` the rule is the task's protocol's (`Task.success_rule`, one
       definition in `contirob_gym.scoring`): `2 optimum + 1e-9` for protocol 2's tasks, the
-      leaderboards' success; `1.1 optimum + 1e-6` for protocol 1's.
+      leaderboards' success; `1.1 optimum + 1e-6` for protocol 1's. With `target=` there is no
+      optimum and the env never terminates: whoever holds the target's optimum decides success
+      (protocol 3's isolated trials: the parent process, on its counted evaluation).
     - Truncation: after `max_episode_steps = 200` steps, the paper's budget of 200 evaluations
       (applied by `gymnasium.make`'s `TimeLimit`; the vector env counts it itself).
 
@@ -140,6 +153,7 @@ class ContinuumFitEnv(gym.Env[np.ndarray, np.ndarray]):
     | `n_segments`     | `int`         | `48`      | Magnus segments (rounded up to 8 k)          |
     | `render_mode`    | `str`, `None` | `None`    | `"human"` or `"rgb_array"`                   |
     | `sensing`        | `str`         | `"legacy"`| `"legacy"` or `"task"` (below)               |
+    | `target`         | `TargetReading`, `None` | `None` | the one target, as data (below)    |
 
     `sensing` decides whose sensing rules apply. `"legacy"` (the default, what the `-v0` ids
     register): all eight points observed, noise only from `sensor_noise` (a fresh draw per step),
@@ -150,6 +164,16 @@ class ContinuumFitEnv(gym.Env[np.ndarray, np.ndarray]):
     and success rule, as the benchmark runner applies them (`Task.sensing`, `Task.reading`,
     `Task.success_rule`); `sensor_noise`, `success_factor` and `success_atol` must then be left
     at their defaults (or equal the task's), else `ValueError`.
+
+    `target` (a `contirob_gym.envs.TargetReading`: sensed division points, TCP vector, length)
+    makes the env fit that one target, given as data: it loads no dataset for its targets and
+    knows no optimum (the task still gives `K` and the box; a physical box is derived from the
+    task's `train` split). Every episode fits the reading; the env only truncates. Sensor noise
+    on the reading is refused (`sensor_noise > 0` with `sensing="legacy"`: `ValueError`); a noisy
+    task's reading is passed as the target itself, with `sensing="task"`. `env.targets` then
+    raises `ValueError`; `env.target` is the reading (`None` otherwise). It is a constructor
+    keyword of every registered id (`gymnasium.make(id, target=...)`), which otherwise behave
+    exactly as before.
 
     Any other keyword raises `ValueError` listing these names. Registered variants, in protocol
     1's wide box (task names read in protocol 1): `ContinuumFit-v0` (`task="paper"`: the
@@ -203,6 +227,9 @@ class ContinuumFitEnv(gym.Env[np.ndarray, np.ndarray]):
       the same names: `gymnasium.make` of a `...Physical-v0` id warns that it is out of date and
       names `v1`, and of an alias (`ContinuumFit-v1`, ...) that it makes the superseded env,
       naming the `...Physical-v1` id. Both keep making exactly the env they made.
+    - `target` (a constructor keyword, default `None`, so no registered id changes): a target
+      given as data (`TargetReading`), with no dataset and no optimum in the env; it truncates
+      only. For benchmark protocol 3, whose isolated workers hold a target's reading only.
     """
 
     # gymnasium declares ``metadata`` without ClassVar, though it is class-level data
@@ -223,6 +250,7 @@ class ContinuumFitEnv(gym.Env[np.ndarray, np.ndarray]):
         n_segments: int = DEFAULT_SEGMENTS,
         render_mode: str | None = None,
         sensing: str = "legacy",
+        target: TargetReading | None = None,
         **unknown: Any,
     ) -> None:
         if unknown:
@@ -245,6 +273,7 @@ class ContinuumFitEnv(gym.Env[np.ndarray, np.ndarray]):
             success_atol,
             n_segments,
             sensing,
+            target,
         )
         self.render_mode = render_mode
         self._batch = _core.Batch(self.config, 1)
@@ -261,8 +290,20 @@ class ContinuumFitEnv(gym.Env[np.ndarray, np.ndarray]):
 
     @property
     def targets(self) -> ShapeSet:
-        """The :class:`~contirob_gym.datasets.ShapeSet` the episodes draw from."""
-        return self._batch.shapes
+        """The :class:`~contirob_gym.datasets.ShapeSet` the episodes draw from (``ValueError``
+        for an env made with ``target=``, which has none)."""
+        shapes = self._batch.shapes
+        if shapes is None:
+            raise ValueError(
+                "this env was made with target= (a TargetReading): it has no target set; "
+                "env.target is its one target"
+            )
+        return shapes
+
+    @property
+    def target(self) -> TargetReading | None:
+        """The target given as data (``target=``), or ``None`` (targets from the task)."""
+        return self.config.target
 
     @property
     def coeffs(self) -> np.ndarray:
@@ -327,8 +368,13 @@ def frame_data(batch: _core.Batch, b: int, n_segments: int) -> dict[str, Any]:
     """What :class:`~contirob_gym.envs.rendering.ShapeRenderer` draws for row ``b``."""
     tid = int(batch.target[b])
     model = forward_kinematics(batch.coeffs[b], batch.length, n_segments)
+    if batch.shapes is None:  # a target given as data: the polyline through base and reading
+        sensed = batch.mask if batch.partial else np.ones(len(batch.true[b]), dtype=bool)
+        ideal = np.vstack([np.zeros((1, 3)), batch.true[b][sensed]])
+    else:
+        ideal = batch.shapes.backbone[tid]
     return {
-        "ideal_backbone": batch.shapes.backbone[tid],
+        "ideal_backbone": ideal,
         "ideal_points": batch.true[b],
         "sensed_points": batch.seen[b] if batch.seen is not batch.true else None,
         "model_backbone": model.positions,

@@ -48,9 +48,22 @@ What isolation cannot hide: the synthetic task's targets are regenerated from a 
 (anyone can recompute them), and an amortised method, which is given the reading, can evaluate
 the model on it with its own code; its row says it is amortised.
 
-Policy methods (``kind == "policy"``, PPO) are refused with a clear error for now: their env
-reads its targets (and on a noisy task the truth) from the dataset, which an isolated worker
-may not; driving them on the reading alone needs an env that takes a target as data.
+Policy methods (``kind == "policy"``: PPO, SAC) act in an env, which in the worker is made from
+the reading alone (:class:`~contirob_gym.envs.TargetReading`, the env's ``target=``): it loads no
+dataset for its target, knows no optimum and draws no noise (on a noisy task it fits the one fixed
+reading the parent sent, as every other method's trial does), and it only truncates at its step
+limit. After each env step the worker sends the step's coefficients to the parent, which counts
+them as one evaluation (:func:`~contirob_gym.benchmark.runner.serve_batch`, the budget rule
+included) and answers with what the method's class may see and whether the trial ends: the budget
+is spent, or the step succeeded by the task's rule on the parent's counted evaluation
+(:class:`PolicyEnd`: protocol 3's ``fitness <= 2 reference + 1e-9``, the reference being the
+reading's in-box optimum on a noisy task, else the dataset's optimum on the truth). A truncated
+episode restarts from the env's reset, as in :func:`~contirob_gym.benchmark.runner._drive_policy`.
+So a policy's isolated trial takes the same actions and counts the same coefficients as the
+in-process drive in an env made from the dataset, wherever the env sees the same reading (every
+protocol-3 env, ``sensing="task"``) and success is not reached (tested); only the success test
+moved, to the parent, and on a noisy task it is against the reading's optimum instead of the
+truth's.
 """
 
 from __future__ import annotations
@@ -79,6 +92,7 @@ __all__ = [
     "WALL_LIMIT_S",
     "ChannelError",
     "IsolationError",
+    "PolicyEnd",
     "decode",
     "encode",
     "install_guard",
@@ -102,7 +116,10 @@ SENT_FIELDS: dict[str, tuple[str, ...]] = {
     "gradient": ("fitness", "mse1", "mse2", "residuals", "jacobian"),
 }
 #: Modules the forkserver imports (and whose kernels it compiles) before forking workers.
-PRELOAD = ("contirob_gym.protocols.protocol3._preload",)
+PRELOAD = (
+    "contirob_gym.protocols.protocol3._preload",
+    "contirob_gym.protocols.protocol3._preload_policy",
+)
 
 
 class IsolationError(RuntimeError):
@@ -304,7 +321,9 @@ def _supplied_reader(supply: dict[str, Any]) -> Any:
 
     def read(version: str, split: str, robot: str) -> tuple[dict[str, np.ndarray], dict]:
         if supply and (version, split, robot) == (supply["version"], "train", supply["robot"]):
-            arrays = {k: v for k, v in supply["arrays"].items()}
+            narrowed = set(supply.get("float32", ()))  # sent widened (exactly) as float64
+            arrays = {k: v.astype(np.float32) if k in narrowed else v
+                      for k, v in supply["arrays"].items()}  # fmt: skip
             for arr in arrays.values():
                 arr.flags.writeable = False
             return arrays, supply["meta"]
@@ -369,10 +388,15 @@ class _Worker:
         seed = np.random.SeedSequence(tuple(init["entropy"]))
         settings = info.settings_cls(**init["settings"])
         self.opt: Optimizer = info.cls(space, init["budget"], seed, settings, repeat=init["repeat"])
+        self.seed = seed
+        self.policy = info.cls.kind == "policy"
+        self.task, self.split = str(init["task"]), str(init["split"])
         self.exhausted = False
+        self.reading: tuple[np.ndarray, np.ndarray, float] | None = None
         if init.get("target") is not None:
             t = init["target"]
-            self.opt.observe_target(t["points"], t["tcp"], float(t["length"]))
+            self.reading = (t["points"], t["tcp"], float(t["length"]))
+            self.opt.observe_target(*self.reading)
 
     def serve(self, X: np.ndarray, jac: bool) -> Any:
         """Ask the parent to evaluate ``X (n, 2K)``: the method's feedback, or ``None`` once the
@@ -398,7 +422,9 @@ class _Worker:
 
         opt = self.opt
         try:
-            if isinstance(opt, RecastOptimizer):
+            if self.policy:
+                self.run_policy()
+            elif isinstance(opt, RecastOptimizer):
                 opt.run_direct(self.serve)
             else:
                 while not self.exhausted:
@@ -421,6 +447,47 @@ class _Worker:
                         )
         finally:
             opt.close()
+
+    def run_policy(self) -> None:
+        """Drive a policy method in its env made from the reading (``target=``), as
+        :func:`~contirob_gym.benchmark.runner._drive_policy` does in an env made from the
+        dataset: reset with the trial's seed, one ``step`` message per env step (its
+        coefficients, counted by the parent), until the parent ends the trial; a truncated
+        episode restarts from the env's reset."""
+        import gymnasium as gym
+
+        from contirob_gym.benchmark.protocol import seed_int
+        from contirob_gym.envs import TargetReading, published_ids
+
+        agent: Any = self.opt  # a runner._Policy: env_id, env_kwargs(task, split), act(obs)
+        if self.reading is None:
+            raise IsolationError(
+                f"{type(agent).__name__} is a policy method but was sent no reading: a policy "
+                "acts on the target's reading, which only amortised methods are sent"
+            )
+        points, tcp, length = self.reading
+        kwargs = dict(agent.env_kwargs(self.task, self.split))
+        kwargs["target"] = TargetReading(points, tcp, length)  # never the dataset's targets
+        with published_ids():  # a published protocol's agent runs in its frozen env on purpose
+            env = gym.make(agent.env_id, **kwargs)
+        try:
+            options = {"target_index": 0}  # the env's one target (no draw: as _drive_policy)
+            obs, _ = env.reset(seed=seed_int(self.seed), options=options)
+            while True:
+                obs, _, terminated, truncated, info = env.step(agent.act(obs))
+                coeffs = np.asarray(info["coeffs"], dtype=np.float64).reshape(-1)
+                _send(self.conn, {"op": "step", "coeffs": coeffs})
+                reply = _recv(self.conn)
+                if reply.get("op") == "stop":
+                    return
+                if reply.get("op") != "feedback":
+                    raise ChannelError(f"expected feedback or stop, got {reply.get('op')!r}")
+                if reply["exhausted"] or reply["terminated"]:
+                    return
+                if terminated or truncated:  # (an env made from a reading never terminates)
+                    obs, _ = env.reset(options=options)
+        finally:
+            env.close()
 
 
 def _release_forkserver() -> None:
@@ -499,8 +566,57 @@ def _train_supply(spec: TrialSpec, info: MethodInfo) -> dict[str, Any] | None:
     arrays, meta = datasets._read(task.dataset)
     prefix = f"{task.robot}/train/"
     sent = {k: np.asarray(v) for k, v in arrays.items() if k.startswith(prefix)}
+    # float32 arrays (dataset v1's backbones and inputs) travel as float64, an exact widening
+    # that the worker's reader undoes, so the channel keeps its three dtypes
+    narrowed = sorted(k for k, v in sent.items() if v.dtype == np.float32)
+    sent.update({k: sent[k].astype(np.float64) for k in narrowed})
     small_meta = {"sha256": meta["sha256"], "robots": meta["robots"]}
-    return {"version": task.dataset, "robot": task.robot, "arrays": sent, "meta": small_meta}
+    return {"version": task.dataset, "robot": task.robot, "arrays": sent, "meta": small_meta,
+            "float32": narrowed}  # fmt: skip
+
+
+class PolicyEnd:
+    """The parent's termination rule of a policy trial: whether a counted env step succeeded.
+
+    The env in the worker knows no optimum, so the parent, which holds it, decides on its own
+    counted evaluation of the step's coefficients, with the task's success rule
+    (:meth:`~contirob_gym.tasks.Task.success_rule`, protocol 3's
+    ``fitness <= 2 reference + 1e-9``, :mod:`contirob_gym.protocols.protocol3.scoring`) on what
+    the trial is scored on: from protocol 3 on, a noisy task's fitness on the reading against the
+    reading's in-box optimum (:mod:`contirob_gym.protocols.protocol3.references`); otherwise the
+    truth's fitness against the dataset's optimum (the rule the in-process env applies).
+
+    Parameters
+    ----------
+    spec : TrialSpec
+        The trial.
+    counted : CountedProblem
+        Its counter (``problem`` what the method sees, ``truth`` the noise-free problem or
+        ``None``).
+    optimum : float
+        The dataset's reference optimum of the target (``MSE1 + MSE2`` at ``K``).
+    """
+
+    def __init__(self, spec: TrialSpec, counted: CountedProblem, optimum: float) -> None:
+        from contirob_gym.protocols.protocol3.scoring import scores_estimation
+        from contirob_gym.tasks import get_task
+
+        task = get_task(spec.task, spec.protocol)
+        self.factor, self.atol = task.success_rule()
+        self.truth = counted.truth
+        if spec.protocol >= 3 and scores_estimation(task):
+            from contirob_gym.protocols.protocol3.references import load
+
+            refs = load(task, spec.split)
+            self.reference = float(refs.fitness[refs.index([spec.target_id])[0]])
+            self.truth = None  # scored on what the method sees
+        else:
+            self.reference = float(optimum)
+
+    def __call__(self, X: np.ndarray, ev: Any) -> bool:
+        """Whether the step ``X (1, 2K)``, evaluated as ``ev`` by the counter, succeeded."""
+        fit = ev.fitness if self.truth is None else self.truth.evaluate_batch(X).fitness
+        return bool(fit[0] <= self.factor * self.reference + self.atol)
 
 
 def _feedback_fields(ev: Any, information: str, jac: bool) -> dict[str, Any]:
@@ -549,10 +665,14 @@ def _checked_array(msg: dict, key: str, ndim: int, allow_none: bool = False) -> 
     return v
 
 
-def _drive(spec: TrialSpec, info: MethodInfo, counted: CountedProblem, limit: float) -> None:
-    """Run the worker of one trial, answering its requests through ``counted``."""
+def _drive(
+    spec: TrialSpec, info: MethodInfo, counted: CountedProblem, optimum: float, limit: float
+) -> None:
+    """Run the worker of one trial, answering its requests through ``counted`` (``optimum``:
+    the target's reference optimum, for a policy trial's :class:`PolicyEnd`)."""
     from contirob_gym.benchmark.runner import serve_batch
 
+    policy_end = PolicyEnd(spec, counted, optimum) if info.cls.kind == "policy" else None
     problem = counted.problem
     init: dict[str, Any] = {
         "op": "init",
@@ -564,6 +684,8 @@ def _drive(spec: TrialSpec, info: MethodInfo, counted: CountedProblem, limit: fl
         "budget": spec.budget,
         "entropy": list(spec.entropy),
         "repeat": spec.repeat,
+        "task": spec.task,
+        "split": spec.split,
         "target": None,
         "train": _train_supply(spec, info),
     }
@@ -587,7 +709,28 @@ def _drive(spec: TrialSpec, info: MethodInfo, counted: CountedProblem, limit: fl
         while True:
             msg = _receive(parent_conn, proc, deadline, limit)
             op = msg.get("op")
-            if op == "ask":
+            if op in ("ask", "population", "step") and (op == "step") != (policy_end is not None):
+                why = ("a policy method's worker only steps its env" if policy_end is not None
+                       else "only a policy method's worker steps an env")  # fmt: skip
+                raise ChannelError(f"isolated worker broke the channel protocol: op {op!r} ({why})")
+            if op == "step":
+                assert policy_end is not None
+                x = _checked_array(msg, "coeffs", 1)
+                assert x is not None
+                if counted.exhausted:
+                    _send(parent_conn, {"op": "stop"})
+                    continue
+                served = serve_batch(name, info.information, counted, x[None, :], False)
+                assert served is not None  # one row, with at least one evaluation left
+                fields = _feedback_fields(served[1], info.information, False)
+                reply = {
+                    "op": "feedback",
+                    "fields": fields,
+                    "exhausted": counted.exhausted,
+                    "terminated": policy_end(served[0], served[1]),
+                }
+                _send(parent_conn, reply)
+            elif op == "ask":
                 X = _checked_array(msg, "X", 2)
                 jac = msg.get("jacobian")
                 if not isinstance(jac, bool):
@@ -651,15 +794,15 @@ def run_isolated(spec: TrialSpec, wall_limit: float | None = None) -> TrialResul
     try:
         problem, optimum, truth = make_problem(spec)
         info = get_method(spec.method)
-        if info.cls.kind == "policy":
+        if info.cls.kind == "policy" and not info.amortised:
             raise IsolationError(
-                f"{spec.method!r} is a policy method (kind 'policy'); protocol 3's isolated "
-                "workers do not drive policies yet: their env reads its targets from the dataset"
+                f"{spec.method!r} is a policy method that is not amortised: a policy acts on "
+                "the target's reading, which an isolated worker sends amortised methods only"
             )
         info.settings_cls(**spec.settings)  # a bad setting fails here, in the parent
         counted = CountedProblem(problem, spec.budget, truth=truth)
         start = time.perf_counter()
-        _drive(spec, info, counted, limit)
+        _drive(spec, info, counted, optimum, limit)
         wall = time.perf_counter() - start
         if counted.best_x is None:
             raise RuntimeError(f"method {spec.method!r} finished without evaluating anything")
