@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 from contirob_gym.benchmark import ShapeFitProblem, get_method, load_method_config, run_trial
+from contirob_gym.benchmark.methods._policy import EVAL_TORCH_THREADS, load_policy
 from contirob_gym.benchmark.methods._recast import RecastOptimizer
 from contirob_gym.benchmark.observer import CountedProblem
 from contirob_gym.benchmark.protocol import REGISTRY
@@ -49,6 +50,8 @@ def test_registry_holds_exactly_the_shipped_methods():
     assert expected <= set(REGISTRY)
     for name in REGISTRY:
         path = ROOT / "configs" / "methods" / f"{name}.yaml"
+        if not path.exists():  # a protocol-3-only method ships its configs per task there
+            path = ROOT / "configs" / "methods" / "protocol3" / f"{name}-paper.yaml"
         assert path.exists(), name
         assert yaml.safe_load(path.read_text())["method"] == name
 
@@ -93,7 +96,6 @@ def test_ppo_changes_no_process_wide_torch_threads(monkeypatch):
     gives the caller's count back after every action."""
     torch = pytest.importorskip("torch")
     pytest.importorskip("stable_baselines3")
-    from contirob_gym.benchmark.methods import ppo
 
     entry = load_method_config(ROOT / "configs" / "methods" / "ppo-synthetic.yaml")
     target = str(get_task("synthetic").targets("test").ids[1].item())
@@ -107,8 +109,8 @@ def test_ppo_changes_no_process_wide_torch_threads(monkeypatch):
     seen: list[int] = []
     try:
         torch.set_num_threads(caller)
-        ppo._load_model.cache_clear()
-        model = ppo._load_model(entry.settings["model"], entry.settings["model_sha256"])
+        load_policy.cache_clear()
+        model = load_policy("PPO", entry.settings["model"], entry.settings["model_sha256"])
         assert torch.get_num_threads() == caller  # loading is side-effect free
         predict = type(model).predict
 
@@ -119,11 +121,11 @@ def test_ppo_changes_no_process_wide_torch_threads(monkeypatch):
         monkeypatch.setattr(type(model), "predict", spy)
         res = run_trial(spec)
         assert res.status == "ok", res.error
-        assert seen == [ppo.EVAL_TORCH_THREADS] * 5  # measured on one thread, every step
+        assert seen == [EVAL_TORCH_THREADS] * 5  # measured on one thread, every step
         assert torch.get_num_threads() == caller  # and restored afterwards
     finally:
         torch.set_num_threads(before)
-        ppo._load_model.cache_clear()
+        load_policy.cache_clear()
 
 
 RECAST = sorted(

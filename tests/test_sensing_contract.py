@@ -28,6 +28,7 @@ from contirob_gym.benchmark.methods.amortised import (
 )
 from contirob_gym.benchmark.problem import SearchSpace, ShapeFitProblem
 from contirob_gym.benchmark.runner import TrialSpec, _targets, make_problem, run_trial
+from contirob_gym.learned.lookup import build_table
 from contirob_gym.tasks import SPARSE_POINTS, Sensing, get_task
 from contirob_gym.tracking import StraightTracker, Tracker, track
 from contirob_gym.tracking.run import SENSING, sensed_frames
@@ -87,8 +88,9 @@ def test_success_rule_is_one_definition():
     assert get_task("sparse").success_rule() == (scoring.SUCCESS_FACTOR, scoring.SUCCESS_ATOL)
     assert get_task("paper", protocol=1).success_rule() == (1.1, 1e-6)
     assert scoring.success_rule(2) == (2.0, 1e-9)
+    assert scoring.success_rule(3) == (2.0, 1e-9)  # protocol 3 keeps the rule (its own module)
     with pytest.raises(ValueError, match="unknown protocol"):
-        scoring.success_rule(3)
+        scoring.success_rule(4)
 
 
 # -- problems and the runner --------------------------------------------------------------------
@@ -128,7 +130,7 @@ def test_lookup_tables_are_never_shared_across_sensings():
         table = amortised.lookup_table(name)
         task = get_task(name)
         assert table.sensing == task.sensing
-        fresh = amortised._build_table(name)  # built from scratch, no cache
+        fresh = build_table(name)  # built from scratch, no cache
         assert np.array_equal(table.features, fresh.features)
         points = table.features[:, :24].reshape(-1, 8, 3)
         zero_rows = np.all(points == 0.0, axis=(0, 2))

@@ -54,7 +54,7 @@ def test_a_path_is_used_as_given_even_where_a_name_would_match(tmp_path, monkeyp
 
 def test_an_unknown_name_lists_the_shipped_names():
     with pytest.raises(ConfigError, match=r"nope: config file not found.*shipped benchmark "
-                       r"configs: paper, paper-synthetic, quick"):  # fmt: skip
+                       r"configs: paper, paper-synthetic, protocol3/tiny, .*quick"):  # fmt: skip
         resolve_config("nope", "benchmark")
     with pytest.raises(ValueError, match="unknown config kind 'model'"):
         shipped_configs("model")

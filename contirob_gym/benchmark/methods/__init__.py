@@ -15,5 +15,6 @@ from contirob_gym.benchmark.methods import (  # noqa: F401  (registration side e
     nsga2,
     ppo,
     random_search,
+    sac,
     scipy_local,
 )

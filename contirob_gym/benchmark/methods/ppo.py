@@ -179,7 +179,3 @@ def tune_main(argv: list[str], prog: str = "contirob tune-ppo") -> int:
     from contirob_gym.benchmark.tuning import rl_tune_main
 
     return rl_tune_main(argv, prog, "ppo")
-
-
-# SAC's adapter registers with PPO's until contirob_gym.benchmark.methods lists it beside ppo.
-from contirob_gym.benchmark.methods import sac as _sac  # noqa: E402, F401
