@@ -17,6 +17,10 @@ Prints, on one core of this machine:
   pass against the forward integration of the same nodes: the like-for-like cost of the
   arithmetic); and forward finite differences (2K + 1 forward evaluations, timed as one stacked
   ``evaluate`` call);
+- the protocol-3 Jacobian (:func:`~contirob_gym.kinematics.evaluate_tangent`, the kernel of
+  :mod:`contirob_gym.kinematics._tangent`) against the same ``evaluate``, beside the frozen
+  protocol-3 cost ``JACOBIAN_COST_BY_K`` (:mod:`contirob_gym.protocols.protocol3.costs`), and its
+  largest difference from the published analytic Jacobian;
 - the torch twin's batched ``division_poses`` in float64 and float32 on one thread beside the
   numba kernel, and where its time goes (:func:`torch_figures`).
 
@@ -29,7 +33,9 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import time
 import timeit
+from collections.abc import Callable
 
 import numpy as np
 
@@ -41,8 +47,10 @@ from contirob_gym.kinematics import (
     division_poses,
     division_poses_jacobian,
     evaluate,
+    evaluate_tangent,
     forward_kinematics,
 )
+from contirob_gym.protocols.protocol3.costs import JACOBIAN_COST_BY_K
 
 #: Target of the Jacobian: at most this many forward evaluations' time.
 JACOBIAN_TARGET = 3.0
@@ -113,12 +121,19 @@ def accuracy(coeffs: np.ndarray, n_segments: int = DEFAULT_SEGMENTS) -> tuple[fl
     return float(p_err), float(r_err)
 
 
-def _interleaved_best(fns: dict, number: int, repeat: int) -> dict[str, float]:
+#: Clocks of ``--timer``: wall time, or the CPU time of the calling thread (robust on a shared
+#: machine, where wall time also counts the time other processes hold the core).
+TIMERS = {"wall": time.perf_counter, "cpu": time.thread_time}
+
+
+def _interleaved_best(
+    fns: dict, number: int, repeat: int, timer: Callable[[], float] = time.perf_counter
+) -> dict[str, float]:
     """Best seconds per call of each function, the functions timed in turn within each repeat."""
     best = dict.fromkeys(fns, math.inf)
     for _ in range(repeat):
         for name, fn in fns.items():
-            best[name] = min(best[name], timeit.timeit(fn, number=number) / number)
+            best[name] = min(best[name], timeit.timeit(fn, number=number, timer=timer) / number)
     return best
 
 
@@ -146,7 +161,13 @@ def finite_difference_jacobian(
     return ((r[1:] - r[0]) / step).transpose(1, 2, 0)
 
 
-def jacobian_figures(batch: int, K: int, repeat: int, rng: np.random.Generator) -> dict:
+def jacobian_figures(
+    batch: int,
+    K: int,
+    repeat: int,
+    rng: np.random.Generator,
+    timer: Callable[[], float] = time.perf_counter,
+) -> dict:
     """Times of the Jacobian against the forward evaluation on one batch, in one process.
 
     Random coefficients with all ``|c| <= 2 pi`` against the division points and TCP vectors of
@@ -159,9 +180,10 @@ def jacobian_figures(batch: int, K: int, repeat: int, rng: np.random.Generator) 
     -------
     dict
         Seconds per call (``fwd``, ``jac``, ``kfwd``, ``kjac``, the bare kernels ``rawfwd`` and
-        ``rawjac``, ``fd``), the ratios ``ratio`` (``jac / fwd``), ``kratio`` (``kjac / kfwd``),
-        ``rawratio`` (``rawjac / rawfwd``) and ``fd_ratio`` (``fd / fwd``), and ``fd_error``, the
-        largest ``|J_fd - J|``.
+        ``rawjac``, ``fd``, the protocol-3 ``tan``), the ratios ``tan_ratio`` (``tan / fwd``),
+        ``ratio`` (``jac / fwd``), ``kratio`` (``kjac / kfwd``),
+        ``rawratio`` (``rawjac / rawfwd``) and ``fd_ratio`` (``fd / fwd``), ``fd_error``, the
+        largest ``|J_fd - J|``, and ``tan_error``, the largest ``|J_tan - J| / max |J|``.
     """
     c = rng.uniform(-2 * np.pi, 2 * np.pi, (batch, 2, K))
     q, t = division_poses(rng.uniform(-2 * np.pi, 2 * np.pi, (batch, 2, K)))
@@ -174,12 +196,17 @@ def jacobian_figures(batch: int, K: int, repeat: int, rng: np.random.Generator) 
         "rawfwd": raw["forward"],
         "rawjac": raw["jacobian"],
         "fd": lambda: finite_difference_jacobian(c, q, t),
+        "tan": lambda: evaluate_tangent(c, q, t),
     }
     for fn in fns.values():  # compile / load the cached kernels
         fn()
-    out = _interleaved_best(fns, number=5, repeat=repeat)
+    out = _interleaved_best(fns, number=5, repeat=repeat, timer=timer)
     exact = evaluate(c, q, t, jacobian=True).jacobian
     out["fd_error"] = float(np.abs(finite_difference_jacobian(c, q, t) - exact).max())
+    tangent = evaluate_tangent(c, q, t).jacobian
+    assert tangent is not None and exact is not None
+    out["tan_error"] = float(np.abs(tangent - exact).max() / np.abs(exact).max())
+    out["tan_ratio"] = out["tan"] / out["fwd"]
     out["ratio"] = out["jac"] / out["fwd"]
     out["kratio"] = out["kjac"] / out["kfwd"]
     out["rawratio"] = out["rawjac"] / out["rawfwd"]
@@ -240,6 +267,12 @@ def kinematics_main(argv: list[str] | None = None, prog: str = "contirob bench k
     parser.add_argument("--batch", type=int, default=1024, help="batch size (default 1024)")
     parser.add_argument("--repeat", type=int, default=7, help="timing repeats; best is kept")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random coefficients")
+    parser.add_argument(
+        "--timer",
+        choices=sorted(TIMERS),
+        default="wall",
+        help="clock of the Jacobian ratios: wall (default) or the thread's CPU time (cpu)",
+    )
     args = parser.parse_args(argv)
     rng = np.random.default_rng(np.random.SeedSequence(args.seed))
     where = _pin_one_core()
@@ -289,11 +322,11 @@ def kinematics_main(argv: list[str] | None = None, prog: str = "contirob bench k
     jac_rng = np.random.default_rng(np.random.SeedSequence([args.seed, 1]))
     print(
         f"  Jacobian of the 27 residuals (batch {args.batch}, best of {args.repeat}, "
-        f"interleaved; frozen JACOBIAN_COST = {JACOBIAN_COST}):"
+        f"interleaved, {args.timer} clock; frozen JACOBIAN_COST = {JACOBIAN_COST}):"
     )
     kernel_rate = None
     for K in (3, 5):
-        j = jacobian_figures(args.batch, K, args.repeat, jac_rng)
+        j = jacobian_figures(args.batch, K, args.repeat, jac_rng, TIMERS[args.timer])
         if K == 3:
             kernel_rate = args.batch / j["kfwd"]
         cost = math.ceil(j["ratio"])
@@ -319,6 +352,14 @@ def kinematics_main(argv: list[str] | None = None, prog: str = "contirob bench k
             f"         finite differences      {args.batch / j['fd']:12,.0f} Jacobians/s   "
             f"{j['fd_ratio']:5.2f} x evaluate (2K+1 = {2 * K + 1} forward evaluations; "
             f"analytic {j['fd'] / j['jac']:.2f}x as fast, max |J_fd - J| {j['fd_error']:.1e})"
+        )
+        frozen = JACOBIAN_COST_BY_K.get(K)
+        print(
+            f"         protocol 3 (tangent)    {args.batch / j['tan']:12,.0f} Jacobians/s   "
+            f"{j['tan_ratio']:5.2f} x evaluate, ceil {math.ceil(j['tan_ratio'])}, frozen "
+            f"JACOBIAN_COST_BY_K[{K}] = {frozen}   (target Jacobian <= 3x forward: "
+            f"{verdict(j['tan_ratio'] <= JACOBIAN_TARGET)}; max |J - J_published| / max |J| "
+            f"{j['tan_error']:.1e})"
         )
 
     tf = torch_figures(args.batch, args.repeat)

@@ -88,7 +88,7 @@ def cached_dispatchers(namespace: Mapping[str, object]) -> list[Dispatcher]:
         for obj in namespace.values()
         if isinstance(obj, Dispatcher)
         and obj.py_func.__module__ == name
-        and not isinstance(obj._cache, caching.NullCache)
+        and not isinstance(getattr(obj, "_cache", None), caching.NullCache)
     ]
 
 
@@ -113,7 +113,7 @@ def guard(namespace: dict[str, object], extra: Iterable[types.ModuleType] = ()) 
     value = digest(files)
     for disp in cached_dispatchers(namespace):
         try:
-            cache_file = disp._cache._cache_file
+            cache_file = getattr(disp, "_cache")._cache_file  # noqa: B009 (private, typed Any)
             stamp = cache_file._source_stamp
         except AttributeError:  # pragma: no cover - a numba without these internals
             warnings.warn(
@@ -123,7 +123,7 @@ def guard(namespace: dict[str, object], extra: Iterable[types.ModuleType] = ()) 
                 stacklevel=2,
             )
             for d in cached_dispatchers(namespace):
-                d._cache = caching.NullCache()
+                setattr(d, "_cache", caching.NullCache())  # noqa: B010
             break
         base = stamp[0] if isinstance(stamp, tuple) and stamp and stamp[-1] == "deps" else stamp
         cache_file._source_stamp = (base, value, "deps")

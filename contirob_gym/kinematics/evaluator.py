@@ -420,11 +420,11 @@ def evaluate_tangent(
     out_tcp = np.empty((n_batch, 3))
     out_s1 = np.empty(n_batch)
     out_s2 = np.empty(n_batch)
-    weight = np.full((1, N_DIVISIONS), 1.0 / (length * np.sqrt(N_DIVISIONS)))
+    weight = np.full((n_batch, N_DIVISIONS), 1.0 / (length * np.sqrt(N_DIVISIONS)))
     _tangent._tangent_residual_jacobian(
         np.ascontiguousarray(cb[:, 0, :].T), np.ascontiguousarray(cb[:, 1, :].T),
         qb.reshape(n_batch, N_DIVISIONS, 3), tb.reshape(n_batch, 3),
-        np.broadcast_to(weight, (n_batch, N_DIVISIONS)), length, total, per,
+        weight, length, total, per,
         _kernels.gauss_basis(total, n_modes), _kernels.magnus_basis(total, n_modes),
         out_res, out_jac, out_pts, out_tcp, out_s1, out_s2,
     )  # fmt: skip
