@@ -18,11 +18,9 @@ reading; its distribution is the same.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 import time
-from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -33,7 +31,7 @@ from contirob_gym.datasets import TrajectorySet
 from contirob_gym.tracking.run import SENSING, FrameRecords, Sensing, frame_records
 
 if TYPE_CHECKING:
-    from contirob_gym.benchmark.methods.ppo import PPOTrainSettings
+    from contirob_gym.learned.sb3 import PPOTrainSettings
 
 __all__ = ["main", "track_policy", "train"]
 
@@ -82,73 +80,27 @@ def train(
     trajectories : TrajectorySet, optional
         Train on these instead of the dataset's train trajectories (tests, custom sets).
     """
-    import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.env_util import make_vec_env
+    import dataclasses
 
     import contirob_gym  # noqa: F401  (registers the envs)
     from contirob_gym import datasets
-    from contirob_gym.benchmark.methods.ppo import PPOTrainSettings, file_sha256, torch_threads
-    from contirob_gym.benchmark.run import package_versions
+    from contirob_gym.learned import sb3
 
-    t = PPOTrainSettings() if settings is None else settings
+    t = dataclasses.replace(settings or sb3.PPOTrainSettings(), seed=int(seed))
     if trajectories is None:
         trajectories = datasets.load_trajectories(dataset, "train", robot)
-    env = make_vec_env("ContinuumTrack-v0", n_envs=t.n_envs, seed=seed,
-                       env_kwargs={"trajectories": trajectories, "K": K})  # fmt: skip
-    rows: list[dict] = []
-    start = time.perf_counter()
-    length = trajectories.length
-
-    class Curve(BaseCallback):
-        def __init__(self) -> None:
-            super().__init__()
-            self.rms: list[float] = []
-
-        def _on_step(self) -> bool:
-            for info in self.locals["infos"]:
-                self.rms.append(float(info["rms_mm"]))
-            return True
-
-        def _on_rollout_end(self) -> None:
-            assert self.model.ep_info_buffer is not None  # set up by learn()
-            eps = list(self.model.ep_info_buffer)
-            rows.append({
-                "timesteps": self.num_timesteps,
-                "mean_return": float(np.mean([e["r"] for e in eps])) if eps else float("nan"),
-                "median_rms_mm": float(np.median(self.rms[-5000:])) if self.rms else float("nan"),
-                "wall_time": time.perf_counter() - start,
-            })  # fmt: skip
-
-    with torch_threads(t.torch_threads):
-        torch.manual_seed(seed)
-        model = PPO(
-            "MlpPolicy", env, learning_rate=t.learning_rate, n_steps=t.n_steps,
-            batch_size=t.batch_size, n_epochs=t.n_epochs, gamma=t.gamma, gae_lambda=t.gae_lambda,
-            clip_range=t.clip_range, ent_coef=t.ent_coef, seed=seed, device="cpu",
-            policy_kwargs={"net_arch": list(t.net_arch)}, verbose=0,
-        )  # fmt: skip
-        model.learn(total_timesteps=int(timesteps), callback=Curve(), progress_bar=progress)
-    wall = time.perf_counter() - start
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    model.save(out)
-    stem = out.name.removesuffix(".zip")
-    curve = out.with_name(stem + ".training.csv")
-    with curve.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]) if rows else ["timesteps"])
-        writer.writeheader()
-        writer.writerows(rows)
-    cost = out.with_name(stem + ".training.json")
-    cost.write_text(json.dumps({
-        "env": "ContinuumTrack-v0", "dataset": dataset, "robot": robot, "K": K, "split": "train",
-        "length": length, "timesteps": int(model.num_timesteps), "seed": seed,
-        "wall_time_s": wall, "train": asdict(t), "versions": package_versions(),
-        "model_sha256": file_sha256(out),
-    }, indent=2, sort_keys=True) + "\n")  # fmt: skip
-    env.close()
-    return {"model": out, "training curve": curve, "training cost": cost}
+    return sb3.train(
+        t,
+        "ContinuumTrack-v0",
+        {"trajectories": trajectories, "K": K},
+        out,
+        what="ppo-track",
+        task=None,
+        timesteps=timesteps,
+        metric=sb3.CurveMetric("rms_mm", at="step", window=5000),
+        extra={"dataset": dataset, "robot": robot, "K": K, "length": trajectories.length},
+        progress=progress,
+    )
 
 
 def track_policy(
@@ -160,11 +112,12 @@ def track_policy(
     """
     from stable_baselines3 import PPO
 
-    from contirob_gym.benchmark.methods.ppo import file_sha256, torch_threads
     from contirob_gym.envs.continuum_track import ContinuumTrackEnv
+    from contirob_gym.learned.records import file_sha256, record_path
+    from contirob_gym.learned.torch_state import torch_threads
 
     model_path = Path(model_path)
-    meta_path = model_path.with_name(model_path.name.removesuffix(".zip") + ".training.json")
+    meta_path = record_path(model_path)
     meta = json.loads(meta_path.read_text())
     if meta["model_sha256"] != file_sha256(model_path):
         raise ValueError(f"{model_path} does not match the SHA-256 recorded in {meta_path.name}")

@@ -17,7 +17,7 @@ name                   what it does per frame
                        with ``budget`` evaluations; 0 evaluations when ``budget = 0``
 ``regressor``          the supervised regressor's prediction (a torch MLP trained on the robot's
                        static ``train`` shapes by ``contirob train regressor``, see
-                       :mod:`contirob_gym.benchmark.methods.amortised`), optionally refined by
+                       :mod:`contirob_gym.learned`), optionally refined by
                        warm LM with ``budget`` evaluations; 0 evaluations when ``budget = 0``
 ``straight``           the straight rod ``c = 0``: the floor every tracker must beat
 ``ekf``                iterated extended Kalman filter over the coefficients and their rates
@@ -269,7 +269,8 @@ class RegressorTracker(Tracker):
     name = "regressor"
 
     def __init__(self, model: str, budget: int = 0) -> None:
-        from contirob_gym.benchmark.methods.amortised import file_sha256, load_model
+        from contirob_gym.learned.records import file_sha256
+        from contirob_gym.learned.regressor import load_model
 
         super().__init__()
         self.budget = 0 if budget == 0 else _check_budget(budget, JACOBIAN_COST + 1)
@@ -287,7 +288,7 @@ class RegressorTracker(Tracker):
         self._lm = _LM(length, K)
 
     def update(self, points: np.ndarray, tcp: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
-        from contirob_gym.benchmark.methods.amortised import shape_features
+        from contirob_gym.learned.features import shape_features
 
         seen = points if mask is None else np.where(mask[:, None], points, 0.0)
         start = self.model.predict(shape_features(seen, tcp, self.length))
