@@ -21,6 +21,20 @@ from typing import Any
 DESCRIPTIVE = ("cpu_model",)
 #: Packages whose versions are part of the fingerprint.
 PACKAGES = ("numpy", "scipy", "numba", "llvmlite")
+#: Distributions whose versions are stored with every run and training record.
+VERSIONED = ("contirob-gym", "numpy", "scipy", "numba", "pymoo", "cma", "gymnasium",
+             "stable-baselines3", "torch", "PyYAML", "ray")  # fmt: skip
+
+
+def package_versions() -> dict[str, str]:
+    """Python and the versions of :data:`VERSIONED` (``"not installed"`` when missing)."""
+    out = {"python": platform.python_version()}
+    for name in VERSIONED:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
 
 
 def _cpu_model() -> str:

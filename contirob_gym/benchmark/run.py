@@ -17,35 +17,19 @@ from __future__ import annotations
 
 import contextlib
 import os
-import platform
 import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 
 import yaml
 from tqdm import tqdm
 
+from contirob_gym._machine import package_versions
 from contirob_gym.benchmark.config import BenchmarkConfig
 from contirob_gym.benchmark.executors import EXECUTORS
 from contirob_gym.benchmark.runner import canonical_hash, plan_trials
 from contirob_gym.benchmark.store import RunStore
-
-#: Distributions whose versions are stored with every run.
-VERSIONED = ("contirob-gym", "numpy", "scipy", "numba", "pymoo", "cma", "gymnasium",
-             "stable-baselines3", "torch", "PyYAML", "ray")  # fmt: skip
-
-
-def package_versions() -> dict[str, str]:
-    """Python and the versions of :data:`VERSIONED` (``"not installed"`` when missing)."""
-    out = {"python": platform.python_version()}
-    for name in VERSIONED:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = "not installed"
-    return out
 
 
 @dataclass

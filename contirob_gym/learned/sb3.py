@@ -323,7 +323,7 @@ def train(
     dict
         ``{"model": path, "training curve": path, "training cost": path}``.
     """
-    from contirob_gym.benchmark.run import package_versions
+    from contirob_gym._machine import package_versions
 
     total = int(timesteps or settings.total_timesteps)
     if total < 1:

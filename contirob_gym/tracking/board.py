@@ -511,7 +511,7 @@ def main(argv: list[str] | None = None, prog: str = "contirob track") -> int:
         page.write_text(text)
         print(f"wrote {page}")
         return 0
-    from contirob_gym.benchmark.run import package_versions
+    from contirob_gym._machine import package_versions
 
     rows = run_config(config, progress=not args.no_progress, root=args.root)
     write_raw(raw, rows, package_versions())

@@ -405,7 +405,7 @@ def train(
     """
     import torch
 
-    from contirob_gym.benchmark.run import package_versions
+    from contirob_gym._machine import package_versions
 
     s = RegressorSettings(**entry.settings)
     assert entry.train is not None  # a trained method's entry always has train settings
@@ -443,7 +443,7 @@ def record_table_cost(
 ) -> Path:
     """Measure the time to build a ``nearest-neighbour`` entry's table (in this process, from
     the dataset's archive) and write it to its ``cost_file``."""
-    from contirob_gym.benchmark.run import package_versions
+    from contirob_gym._machine import package_versions
     from contirob_gym.datasets import clear_cache
 
     s = NearestNeighbourSettings(**entry.settings)
