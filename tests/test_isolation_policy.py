@@ -48,6 +48,8 @@ from contirob_gym.tasks import get_task
 ENV_ID = "ContinuumFitPhysical-v1"
 TINY = {"total_timesteps": 256, "n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1,
         "net_arch": [16], "seed": 0}  # fmt: skip
+TINY_SAC = {"total_timesteps": 300, "learning_starts": 100, "batch_size": 32, "buffer_size": 1000,
+            "net_arch": [16], "curve_every": 100, "seed": 0}  # fmt: skip
 MAX_STEP = 0.2
 
 
@@ -218,6 +220,18 @@ def ppo_settings(tmp_path_factory) -> dict:
     return load_method_config(cfg).settings
 
 
+@pytest.fixture(scope="module")
+def sac_settings(tmp_path_factory) -> dict:
+    """A tiny SAC model of task paper (300 env steps, seed 0), resolved settings."""
+    from contirob_gym.cli import main as cli_main
+
+    cfg = tmp_path_factory.mktemp("sac3") / "sac.yaml"
+    settings = {"task": "paper", "protocol": 3, "models": ["agent.zip"], "max_step": MAX_STEP}
+    cfg.write_text(yaml.safe_dump({"method": "sac", "settings": settings, "train": TINY_SAC}))
+    assert cli_main(["train", "sac", str(cfg), "--no-progress"]) == 0
+    return load_method_config(cfg).settings
+
+
 # -- the env made from a reading ----------------------------------------------------------------
 
 
@@ -244,6 +258,34 @@ def test_env_from_a_reading_steps_as_the_env_from_the_dataset(task: str) -> None
     with pytest.raises(ValueError, match="made with target="):
         _ = b.unwrapped.targets
     assert b.unwrapped.target is not None and a.unwrapped.target is None
+
+
+def test_vector_env_from_a_reading_steps_as_the_single_env() -> None:
+    t = get_task("paper", 3)
+    r = _reading("paper", 4)
+    vec = gym.make_vec(ENV_ID, num_envs=3, vectorization_mode="vector_entry_point", task=t,
+                       split="test", start="random", target=r)  # fmt: skip
+    vec.reset(seed=7)
+    singles = [gym.make(ENV_ID, task=t, split="test", start="random", target=r) for _ in range(3)]
+    for i, env in enumerate(singles):
+        env.reset(seed=7 + i)
+    actions = np.random.default_rng(1).uniform(-1, 1, (5, 3, 6))
+    for step in actions:
+        obs, reward, terminated, _, info = vec.step(step)
+        for i, env in enumerate(singles):
+            o, rew, _, _, _ = env.step(step[i])
+            assert o.tobytes() == obs[i].tobytes() and rew == reward[i]
+        assert not terminated.any() and np.isnan(info["optimum"]).all()
+
+
+def test_env_from_a_reading_renders() -> None:
+    env = gym.make(ENV_ID, task=get_task("sparse", 3), split="test", target=_reading("sparse", 0),
+                   render_mode="rgb_array")  # fmt: skip
+    env.reset(seed=0)
+    env.step(np.zeros(6))
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.std() > 0
+    env.close()
 
 
 def test_env_from_a_reading_never_terminates_even_at_its_optimum() -> None:
@@ -342,6 +384,24 @@ def test_isolated_ppo_trial_equals_the_in_process_drive(
     # generator, seeded once at the first reset, as in process)
     assert steps_b[200][: 4 * 24] == steps_b[0][: 4 * 24]
     assert steps_b[200][4 * 54 : 4 * 60] != steps_b[0][4 * 54 : 4 * 60]
+
+
+@pytest.mark.slow
+def test_isolated_sac_trial_equals_the_in_process_drive(
+    sac_settings: dict, counted_batches: list[bytes]
+) -> None:
+    counted = {}
+    results = {}
+    for how, run in (("in-process", run_in_process), ("isolated", run_trial)):
+        counted_batches.clear()
+        results[how] = run(_spec("sac", sac_settings, index=2, budget=60))
+        counted[how] = list(counted_batches)
+        assert results[how].status == "ok", results[how].error
+    assert counted["in-process"] == counted["isolated"] and len(counted["isolated"]) == 60
+    assert len(set(counted["isolated"])) > 1  # the policy moved
+    a, b = results["in-process"], results["isolated"]
+    for field in ("coeffs", "mse1", "mse2", "fitness", "optimum", "evaluations", "curve"):
+        assert getattr(a, field) == getattr(b, field), field
 
 
 @pytest.mark.parametrize("task", ["paper", "sparse"])

@@ -115,6 +115,9 @@ SENT_FIELDS: dict[str, tuple[str, ...]] = {
     "residual": ("fitness", "mse1", "mse2", "residuals"),
     "gradient": ("fitness", "mse1", "mse2", "residuals", "jacobian"),
 }
+#: Env steps a policy's worker runs ahead of the parent's answers (each answer is about 0.5 kB,
+#: so the answers in flight stay well inside a pipe's buffer).
+POLICY_WINDOW = 16
 #: Modules the forkserver imports (and whose kernels it compiles) before forking workers.
 PRELOAD = (
     "contirob_gym.protocols.protocol3._preload",
@@ -389,6 +392,7 @@ class _Worker:
         settings = info.settings_cls(**init["settings"])
         self.opt: Optimizer = info.cls(space, init["budget"], seed, settings, repeat=init["repeat"])
         self.seed = seed
+        self.budget: int | None = init["budget"]
         self.policy = info.cls.kind == "policy"
         self.task, self.split = str(init["task"]), str(init["split"])
         self.exhausted = False
@@ -453,7 +457,14 @@ class _Worker:
         :func:`~contirob_gym.benchmark.runner._drive_policy` does in an env made from the
         dataset: reset with the trial's seed, one ``step`` message per env step (its
         coefficients, counted by the parent), until the parent ends the trial; a truncated
-        episode restarts from the env's reset."""
+        episode restarts from the env's reset.
+
+        The policy acts on its observations only, so the worker does not wait for each answer:
+        it runs up to :data:`POLICY_WINDOW` steps ahead of the parent's answers (never past the
+        budget), reading them as they come. The parent counts the steps in order until it ends
+        the trial and drops the ones sent after, uncounted, so the counted steps are those of a
+        worker that waits for every answer, without a round trip per step.
+        """
         import gymnasium as gym
 
         from contirob_gym.benchmark.protocol import seed_int
@@ -473,17 +484,25 @@ class _Worker:
         try:
             options = {"target_index": 0}  # the env's one target (no draw: as _drive_policy)
             obs, _ = env.reset(seed=seed_int(self.seed), options=options)
+            sent = unanswered = 0
             while True:
                 obs, _, terminated, truncated, info = env.step(agent.act(obs))
                 coeffs = np.asarray(info["coeffs"], dtype=np.float64).reshape(-1)
                 _send(self.conn, {"op": "step", "coeffs": coeffs})
-                reply = _recv(self.conn)
-                if reply.get("op") == "stop":
-                    return
-                if reply.get("op") != "feedback":
-                    raise ChannelError(f"expected feedback or stop, got {reply.get('op')!r}")
-                if reply["exhausted"] or reply["terminated"]:
-                    return
+                sent += 1
+                unanswered += 1
+                while unanswered:
+                    last = self.budget is not None and sent >= self.budget
+                    if unanswered < POLICY_WINDOW and not last and not self.conn.poll(0):
+                        break
+                    reply = _recv(self.conn)
+                    unanswered -= 1
+                    if reply.get("op") != "feedback":
+                        raise ChannelError(f"expected feedback, got {reply.get('op')!r}")
+                    if reply["exhausted"] or reply["terminated"]:
+                        return
+                if self.budget is not None and sent >= self.budget:
+                    raise ChannelError(f"{sent} steps counted and the trial did not end")
                 if terminated or truncated:  # (an env made from a reading never terminates)
                     obs, _ = env.reset(options=options)
         finally:
@@ -673,6 +692,7 @@ def _drive(
     from contirob_gym.benchmark.runner import serve_batch
 
     policy_end = PolicyEnd(spec, counted, optimum) if info.cls.kind == "policy" else None
+    ended = False  # (a policy trial) the parent ended it: later steps are not counted
     problem = counted.problem
     init: dict[str, Any] = {
         "op": "init",
@@ -717,17 +737,18 @@ def _drive(
                 assert policy_end is not None
                 x = _checked_array(msg, "coeffs", 1)
                 assert x is not None
-                if counted.exhausted:
-                    _send(parent_conn, {"op": "stop"})
+                if ended:  # sent ahead before the worker read the end: dropped, uncounted
                     continue
                 served = serve_batch(name, info.information, counted, x[None, :], False)
                 assert served is not None  # one row, with at least one evaluation left
                 fields = _feedback_fields(served[1], info.information, False)
+                terminated = policy_end(served[0], served[1])
+                ended = terminated or counted.exhausted
                 reply = {
                     "op": "feedback",
                     "fields": fields,
                     "exhausted": counted.exhausted,
-                    "terminated": policy_end(served[0], served[1]),
+                    "terminated": terminated,
                 }
                 _send(parent_conn, reply)
             elif op == "ask":
