@@ -498,3 +498,27 @@ def test_a_policy_worker_may_not_ask_batches() -> None:
     result = run_trial(_spec("policy-script", {"how": "ask"}))
     assert result.status == "failed"
     assert "op 'ask' (a policy method's worker only steps its env)" in result.error
+
+
+@pytest.mark.parametrize("task", ["paper", "noisy", "sparse"])
+def test_policy_end_is_protocol_3s_success_on_what_the_trial_is_scored_on(task: str) -> None:
+    from contirob_gym.benchmark.runner import make_problem
+    from contirob_gym.protocols.protocol3.isolation import PolicyEnd
+
+    spec = _spec("policy-script", {"task": task}, task=task, index=5)
+    problem, optimum, truth = make_problem(spec)
+    counted = observer.CountedProblem(problem, 10, truth=truth)
+    end = PolicyEnd(spec, counted, optimum)
+    t = get_task(task, 3)
+    if task == "noisy":  # the reading's in-box optimum, on the reading
+        refs = references.load(t, "test")
+        at = refs.index([spec.target_id])[0]
+        assert end.reference == refs.fitness[at] > 100 * optimum
+        best = np.asarray(refs.coeffs[at]).reshape(1, -1)
+    else:  # the dataset's optimum, on the truth
+        assert end.reference == optimum
+        best = np.asarray(t.targets("test").optimum(t.K).coeffs[5]).reshape(1, -1)
+    assert (end.factor, end.atol) == (2.0, 1e-9)
+    assert end(best, counted.evaluate(best))
+    worse = 0.5 * best  # (the box is symmetric about 0)
+    assert not end(worse, counted.evaluate(worse))

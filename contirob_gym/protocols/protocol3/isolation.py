@@ -59,11 +59,17 @@ is spent, or the step succeeded by the task's rule on the parent's counted evalu
 (:class:`PolicyEnd`: protocol 3's ``fitness <= 2 reference + 1e-9``, the reference being the
 reading's in-box optimum on a noisy task, else the dataset's optimum on the truth). A truncated
 episode restarts from the env's reset, as in :func:`~contirob_gym.benchmark.runner._drive_policy`.
-So a policy's isolated trial takes the same actions and counts the same coefficients as the
-in-process drive in an env made from the dataset, wherever the env sees the same reading (every
-protocol-3 env, ``sensing="task"``) and success is not reached (tested); only the success test
-moved, to the parent, and on a noisy task it is against the reading's optimum instead of the
-truth's.
+The policy acts on its observations only, so the worker runs up to :data:`POLICY_WINDOW` steps
+ahead of the answers; the parent counts steps in order and drops those sent after the end.
+
+So on a noise-free task a policy's isolated trial takes the same actions, counts the same
+coefficients and ends at the same step as the in-process drive in an env made from the dataset
+(tested for PPO and SAC, a truncation and a success included; every protocol-3 env has
+``sensing="task"``, so both see the same reading). On a noisy task it ends when the reading's
+optimum is reached, which the in-process env, scoring success on the truth, never did. A policy
+trial costs about what it costs in process (a tiny PPO at budget 200: 0.40 s isolated, 0.39 s in
+process, 20 trials on 2 shared cores under a load of 4-6; the worker loads the model each trial,
+about 0.1 s).
 """
 
 from __future__ import annotations
