@@ -164,6 +164,15 @@ def test_noisy_page_scores_estimation_apart_and_tuned_rows_at_their_rung(root: P
     rows = (root / "protocol3" / "noisy.csv").read_text().splitlines()
     nn = [r for r in rows if ",nearest-neighbour," in r]
     assert len(nn) == 3 and all(",label evaluations," in r for r in nn)
+    costs, _ = board.label_costs()
+    if costs is not None:  # the measured labels of the noisy task's train split (dataset v0)
+        want = costs["v0/one_segment/K3/train"].evaluations(board.jacobian_cost(3))
+        head = rows[0].split(",")
+        values = dict(zip(head, nn[0].split(","), strict=True))
+        assert float(values["train_evaluations"]) == pytest.approx(want, rel=1e-9)
+        assert float(values["train_evaluations_per_target"]) == pytest.approx(want / 200, rel=1e-9)
+    else:
+        assert "label costs not measured yet" in text
 
 
 def _trial(label: str, target: str, optimum: float, fitness: float, mse1: float) -> board.Trial:

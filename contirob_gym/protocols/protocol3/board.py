@@ -503,7 +503,8 @@ def _train_text(r: BoardRow) -> tuple[str, str]:
         parts.append(f"unknown {r.train_unit}".strip())
     if r.train_seconds is not None:
         parts.append(f"{r.train_seconds:.4g} s")
-    per = "unknown" if r.train_per_target is None else f"{r.train_per_target:,.4g}"
+    v = r.train_per_target
+    per = "unknown" if v is None else f"{v:,.0f}" if v >= 10 else f"{v:.3g}"
     return ", ".join(parts), per
 
 
