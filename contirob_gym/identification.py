@@ -34,6 +34,7 @@ plus the TCP vector; unsensed points are ignored and may be NaN.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -136,6 +137,8 @@ def _run(
     budget: int,
     ftol: float,
     xtol: float,
+    jac_cost: int = JACOBIAN_COST,
+    solver: Callable[..., None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     n = x.shape[0]
     out_f = np.empty(n)
@@ -143,12 +146,89 @@ def _run(
     out_i = np.empty(n, dtype=np.int64)
     out_c = np.empty(n, dtype=np.bool_)
     K = x.shape[1] // 2
-    _kernels._lm_solve(
+    (_kernels._lm_solve if solver is None else solver)(
         x, q, t, w, length, total, per, _kernels.gauss_basis(total, K),
-        _kernels.magnus_basis(total, K), int(budget), int(JACOBIAN_COST), float(ftol),
+        _kernels.magnus_basis(total, K), int(budget), int(jac_cost), float(ftol),
         float(xtol), out_f, out_e, out_i, out_c,
     )  # fmt: skip
     return out_f, out_e, out_i, out_c
+
+
+@dataclass(frozen=True)
+class WarmStart:
+    """An amortised warm start for :func:`identify`: the nearest of a table of optima.
+
+    For a reading ``(q, t)`` the start is the table's coefficient vector whose model shape has
+    the lowest fitness on that reading (the straight rod ``c = 0`` is always in the table). The
+    table stores each entry's features, its model division points and TCP vector in the
+    residual's scaling, ``f(c) = (p_i(c) / (L sqrt 8), t(c))`` (27,), so that for a reading with
+    the features ``f_r`` the fitness of entry ``c`` is exactly ``|f(c) - f_r|^2`` (and with a
+    mask the weighted sum over the sensed points): the look-up is a brute-force nearest
+    neighbour (one matrix product), no model evaluation.
+
+    Attributes
+    ----------
+    coeffs : ndarray, shape (n, 2K)
+        Table entries, flat.
+    features : ndarray, shape (n, 27)
+    length : float
+        The backbone length the features were computed at.
+    evaluations : int
+        Forward evaluations spent building the table (one per entry; the labels' own cost, the
+        reference optima, is the dataset's).
+    """
+
+    coeffs: np.ndarray
+    features: np.ndarray
+    length: float
+    evaluations: int
+
+    @property
+    def K(self) -> int:
+        """Modes per axis of the table."""
+        return int(self.coeffs.shape[1] // 2)
+
+    @classmethod
+    def from_coefficients(
+        cls, coeffs: np.typing.ArrayLike, length: float, K: int | None = None
+    ) -> WarmStart:
+        """A table of the given coefficients ``(n, 2, K)`` or ``(n, 2K)`` (plus ``c = 0``)."""
+        from contirob_gym.kinematics import division_poses
+
+        c = as_coefficients(coeffs, K)
+        c = c.reshape(-1, 2, c.shape[-1])
+        c = np.concatenate([np.zeros((1, *c.shape[1:])), c])
+        length = _check_length(length)
+        p, t = division_poses(c, length)
+        feats = np.concatenate(
+            [p.reshape(len(c), 3 * N_DIVISIONS) / (length * np.sqrt(N_DIVISIONS)), t], axis=1
+        )
+        flat = np.ascontiguousarray(c.reshape(len(c), -1))
+        return cls(coeffs=flat, features=feats, length=length, evaluations=len(c))
+
+    @classmethod
+    def from_shapes(cls, shapes: ShapeSet, K: int) -> WarmStart:
+        """The table of a split's reference optima at ``K``, e.g. of
+        ``load("v0", "train", robot)``."""
+        return cls.from_coefficients(shapes.optimum(K).coeffs, shapes.length, K)
+
+    def starts(self, q: np.ndarray, t: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Starts ``(B, 2K)`` for readings ``q (B, 8, 3)``, ``t (B, 3)`` with point weights
+        ``w (B, 8)`` (``1 / (L sqrt m)`` on the ``m`` sensed points, else 0)."""
+        n = q.shape[0]
+        # per residual component weights: the features carry 1 / (L sqrt 8) already
+        scale = np.sqrt(N_DIVISIONS) * self.length * np.repeat(w, 3, axis=1)  # (B, 24)
+        wr = np.concatenate([scale, np.ones((n, 3))], axis=1) ** 2  # (B, 27)
+        reading = np.concatenate(
+            [q.reshape(n, 3 * N_DIVISIONS) / (self.length * np.sqrt(N_DIVISIONS)), t], axis=1
+        )
+        f = self.features
+        d2 = (
+            wr @ (f * f).T
+            - 2.0 * (wr * reading) @ f.T
+            + (wr * reading * reading).sum(axis=1)[:, None]
+        )
+        return self.coeffs[np.argmin(d2, axis=1)].copy()
 
 
 def _nearly_square(
@@ -224,6 +304,7 @@ def identify(
     s: np.typing.ArrayLike | None = None,
     method: str = "auto",
     prior: Prior | None = None,
+    warm_start: WarmStart | None = None,
 ) -> Identification:
     """Identify the Chebyshev coefficients of a batch of backbone shapes.
 
@@ -277,16 +358,26 @@ def identify(
     s : array_like, shape (M,), optional
         Arc lengths (m) of the ``M`` rows of ``ideal_points`` (general path); ``ideal_tcp`` is
         then the tangent at ``s = L``.
-    method : {"auto", "fast", "general"}
+    method : {"auto", "fast", "general", "tangent"}
         ``"auto"`` chooses as above; ``"fast"`` insists on the fast path (for nearly square masks
         too; ``ValueError`` without a TCP vector or with ``s``); ``"general"`` always takes the
-        general path.
+        general path. ``"tangent"`` (benchmark protocol 3) is the fast path's algorithm on the
+        protocol-3 kernels of :mod:`contirob_gym.kinematics._tangent`: the fused Jacobian
+        (charged :data:`contirob_gym.protocols.protocol3.costs.JACOBIAN_COST_BY_K` ``[K]``
+        evaluations, the published ``JACOBIAN_COST`` at a K the table lacks), blocks as wide as
+        the instruction set suits and a scalar path for the shapes that do not fill a block, so
+        one shape per call runs no idle lanes; its numbers differ from ``"fast"`` in the last
+        bits of the Jacobian and in the evaluation count.
     prior : Prior, optional
         A Gaussian prior over the coefficients (:class:`contirob_gym.priors.Prior`, e.g.
         :func:`~contirob_gym.priors.learn_prior`): the general path then fits the MAP
         ``|r|^2 + lambda |U^{-1}(c - mu)|^2`` (:func:`contirob_gym.priors.map_fit`, starting
         from the prior mean unless ``initial`` is given). None (default): no prior, every path
         as above.
+    warm_start : WarmStart, optional
+        With ``method="tangent"`` and no ``initial``: start every shape from its nearest table
+        entry (:class:`WarmStart`, e.g. ``WarmStart.from_shapes(load("v0", "train", robot),
+        K)``), an amortised start that needs no model evaluation.
 
     Returns
     -------
@@ -312,8 +403,10 @@ def identify(
     from contirob_gym.datasets import ShapeSet
     from contirob_gym.measurements import Measurements, fit
 
-    if method not in ("auto", "fast", "general"):
-        raise ValueError(f"method must be 'auto', 'fast' or 'general', got {method!r}")
+    if method not in ("auto", "fast", "general", "tangent"):
+        raise ValueError(f"method must be 'auto', 'fast', 'general' or 'tangent', got {method!r}")
+    if warm_start is not None and method != "tangent":
+        raise ValueError("warm_start needs method='tangent'")
     general_kw = {"initial": initial, "budget": budget, "fallback": fallback,
                   "refit_above": refit_above, "ftol": ftol, "xtol": xtol,
                   "n_segments": n_segments}  # fmt: skip
@@ -324,9 +417,9 @@ def identify(
             raise ValueError(
                 f"length={length!r} disagrees with the Measurements' {ideal_points.length}"
             )
-        if method == "fast":
+        if method in ("fast", "tangent"):
             raise ValueError(
-                "method='fast' takes (..., 8, 3) points and a TCP vector, not a Measurements"
+                f"method={method!r} takes (..., 8, 3) points and a TCP vector, not a Measurements"
             )
         if prior is not None:
             return _prior_fit(ideal_points, K, prior, general_kw)
@@ -348,10 +441,12 @@ def identify(
         or (method == "auto" and _nearly_square(mask, K, ideal_points, ideal_tcp))
     )
     if general:
-        if method == "fast":
+        if method in ("fast", "tangent"):
             if prior is not None:
-                raise ValueError("method='fast' has no prior term: drop prior= or the method")
-            raise ValueError("method='fast' needs (..., 8, 3) points and a TCP vector, without s")
+                raise ValueError(f"method={method!r} has no prior term: drop prior= or the method")
+            raise ValueError(
+                f"method={method!r} needs (..., 8, 3) points and a TCP vector, without s"
+            )
         pts = np.asarray(ideal_points, dtype=np.float64)
         if s is not None:
             if mask is not None:
@@ -374,8 +469,19 @@ def identify(
     n_segments = _check_positive_int(n_segments, "n_segments")
     if isinstance(budget, bool) or not isinstance(budget, int | np.integer):
         raise ValueError(f"budget must be an integer, got {budget!r}")
-    if budget < JACOBIAN_COST + 1:
-        raise ValueError(f"budget must be >= {JACOBIAN_COST + 1} (one LM step), got {budget}")
+    jac_cost, solver = JACOBIAN_COST, None
+    if method == "tangent":
+        from contirob_gym.kinematics import _tangent
+        from contirob_gym.protocols.protocol3.costs import JACOBIAN_COST_BY_K
+
+        jac_cost, solver = JACOBIAN_COST_BY_K.get(K, JACOBIAN_COST), _tangent._lm_solve
+        if warm_start is not None and (warm_start.K != K or warm_start.length != length):
+            raise ValueError(
+                f"warm_start was built for K={warm_start.K}, L={warm_start.length:g}, "
+                f"not K={K}, L={length:g}"
+            )
+    if budget < jac_cost + 1:
+        raise ValueError(f"budget must be >= {jac_cost + 1} (one LM step), got {budget}")
     limits = [("ftol", ftol), ("xtol", xtol)]
     if refit_above is not None:
         limits.append(("refit_above", refit_above))
@@ -428,13 +534,17 @@ def identify(
     x = np.zeros((n, 2 * K))
     if initial is not None:
         x[:] = np.broadcast_to(c0, (*batch_shape, 2, K)).reshape(n, 2 * K)
+    elif warm_start is not None:
+        x[:] = warm_start.starts(qf, tf, w)
     per = -(-n_segments // N_DIVISIONS)
     total = per * N_DIVISIONS
     # with the fallback on, the first start gets half of the budget, so that a shape it does not
     # solve has the other half for the restarts
     first = budget // 2 if fallback else budget
-    first = max(first, JACOBIAN_COST + 1)
-    f, evals, iters, conv = _run(x, qf, tf, w, length, total, per, first, ftol, xtol)
+    first = max(first, jac_cost + 1)
+    f, evals, iters, conv = _run(
+        x, qf, tf, w, length, total, per, first, ftol, xtol, jac_cost, solver
+    )
     conv &= np.isfinite(f)
     starts = np.ones(n, dtype=np.int64)
     wild = np.abs(x).max(axis=1) > PHYSICAL_RANGE
@@ -443,7 +553,7 @@ def identify(
     if fallback and redo.size:
         n_s = len(FALLBACK_STARTS)
         share = (budget - evals[redo]) // n_s
-        fits = share >= JACOBIAN_COST + 1
+        fits = share >= jac_cost + 1
         redo, share = redo[fits], share[fits]
         if redo.size:
             xs: np.ndarray = np.zeros((redo.size, n_s, 2 * K))
@@ -463,7 +573,18 @@ def identify(
                 sub = np.ascontiguousarray(xs[sel])
                 r = rep[sel]
                 fs[sel], es[sel], its[sel], cs[sel] = _run(
-                    sub, qf[r], tf[r], w[r], length, total, per, int(b), ftol, xtol
+                    sub,
+                    qf[r],
+                    tf[r],
+                    w[r],
+                    length,
+                    total,
+                    per,
+                    int(b),
+                    ftol,
+                    xtol,
+                    jac_cost,
+                    solver,
                 )
                 xs[sel] = sub
             fs = np.where(np.isfinite(fs), fs, np.inf).reshape(redo.size, n_s)

@@ -14,6 +14,12 @@ single-threaded; the process is pinned to one CPU, and torch is not involved):
 
 Targets: median ratio <= 1.01, success >= 99 %, <= 0.2 ms per shape batched, <= 2 ms
 for one shape per call. Each is reported PASS or FAIL; timings are figures, never test assertions.
+
+Each robot is then run twice more on the protocol-3 solver (``identify(..., method="tangent")``:
+the fused Jacobian, blocks as wide as the instruction set suits, a scalar path for one shape),
+cold and with the amortised warm start (:class:`~contirob_gym.identification.WarmStart` of the
+robot's v0 train optima), against the speed targets of issue 24 item 5 (batched <= 0.02 ms per
+shape, one shape <= 0.15 ms) at the same accuracy targets.
 """
 
 from __future__ import annotations
@@ -40,6 +46,9 @@ TARGET_MEDIAN_RATIO = 1.01
 TARGET_SUCCESS = 0.99
 TARGET_BATCHED = 0.2e-3
 TARGET_SINGLE = 2e-3
+#: Speed targets of the protocol-3 solver (issue 24 item 5), seconds per shape.
+TARGET_BATCHED_P3 = 0.02e-3
+TARGET_SINGLE_P3 = 0.15e-3
 
 
 def _verdict(ok: bool) -> str:
@@ -64,10 +73,24 @@ def fitness_ratio(fitness: np.ndarray, optimum: np.ndarray) -> np.ndarray:
     return np.where(o > 0.0, ratio, np.where(f <= 0.0, 1.0, np.inf))
 
 
-def bench_robot(robot: str, K: int, limit: int | None, repeat: int, n_single: int) -> dict:
-    """Identify the v0 test shapes of ``robot`` at ``K`` and return the figures."""
+def bench_robot(
+    robot: str, K: int, limit: int | None, repeat: int, n_single: int, variant: str = "published"
+) -> dict:
+    """Identify the v0 test shapes of ``robot`` at ``K`` and return the figures.
+
+    ``variant``: ``"published"`` (the default path), ``"tangent"`` (``method="tangent"``) or
+    ``"tangent+warm"`` (with the warm start of the robot's v0 train optima; building the table
+    is not timed).
+    """
     import contirob_gym as cg
     from contirob_gym.datasets import load
+    from contirob_gym.identification import WarmStart
+
+    kw: dict = {}
+    if variant != "published":
+        kw["method"] = "tangent"
+    if variant == "tangent+warm":
+        kw["warm_start"] = WarmStart.from_shapes(load("v0", "train", robot), K)
 
     shapes = load("v0", "test", robot)
     n = len(shapes) if limit is None else min(limit, len(shapes))
@@ -77,7 +100,7 @@ def bench_robot(robot: str, K: int, limit: int | None, repeat: int, n_single: in
     optimum = shapes.optimum(K).fitness[:n]
 
     def batched() -> Identification:
-        return cg.identify(q, t, K=K, length=length)
+        return cg.identify(q, t, K=K, length=length, **kw)
 
     res = batched()  # warm-up: numba compilation / cache load
     t_batch = _best_time(batched, repeat) / n
@@ -85,9 +108,9 @@ def bench_robot(robot: str, K: int, limit: int | None, repeat: int, n_single: in
 
     def one_by_one() -> None:
         for i in range(m):
-            cg.identify(q[i], t[i], K=K, length=length)
+            cg.identify(q[i], t[i], K=K, length=length, **kw)
 
-    cg.identify(q[0], t[0], K=K, length=length)  # warm the single-shape path
+    cg.identify(q[0], t[0], K=K, length=length, **kw)  # warm the single-shape path
     t_single = _best_time(one_by_one, repeat) / m if m else float("nan")
 
     ratio = fitness_ratio(res.fitness, optimum)
@@ -95,6 +118,7 @@ def bench_robot(robot: str, K: int, limit: int | None, repeat: int, n_single: in
     fallback = res.starts > 1
     return {
         "robot": robot,
+        "variant": variant,
         "K": K,
         "n": n,
         "length": length,
@@ -113,13 +137,19 @@ def bench_robot(robot: str, K: int, limit: int | None, repeat: int, n_single: in
 
 
 def _print_robot(fig: dict) -> list[bool]:
+    p3 = fig["variant"] != "published"
+    batched, single = (
+        (TARGET_BATCHED_P3, TARGET_SINGLE_P3) if p3 else (TARGET_BATCHED, TARGET_SINGLE)
+    )
     checks = [
         fig["median_ratio"] <= TARGET_MEDIAN_RATIO,
         fig["success"] >= TARGET_SUCCESS,
-        fig["t_batch"] <= TARGET_BATCHED,
-        fig["n_single"] == 0 or fig["t_single"] <= TARGET_SINGLE,
+        fig["t_batch"] <= batched,
+        fig["n_single"] == 0 or fig["t_single"] <= single,
     ]
-    print(f"{fig['robot']} (K={fig['K']}, {fig['n']} shapes, L={fig['length']:g})")
+    label = {"published": "", "tangent": ", method='tangent'",
+             "tangent+warm": ", method='tangent' + warm start"}[fig["variant"]]  # fmt: skip
+    print(f"{fig['robot']} (K={fig['K']}, {fig['n']} shapes, L={fig['length']:g}{label})")
     print(
         f"  fitness / stored optimum   median {fig['median_ratio']:.6f}   max "
         f"{fig['max_ratio']:.6f}   (target median <= {TARGET_MEDIAN_RATIO}: "
@@ -136,12 +166,12 @@ def _print_robot(fig: dict) -> list[bool]:
     )
     print(
         f"  batched ({fig['n']} per call)     {fig['t_batch'] * 1e3:9.4f} ms/shape   "
-        f"(target <= {TARGET_BATCHED * 1e3:g} ms: {_verdict(checks[2])})"
+        f"(target <= {batched * 1e3:g} ms: {_verdict(checks[2])})"
     )
     if fig["n_single"]:
         print(
             f"  one shape per call ({fig['n_single']})  {fig['t_single'] * 1e3:9.4f} ms/shape   "
-            f"(target <= {TARGET_SINGLE * 1e3:g} ms: {_verdict(checks[3])})"
+            f"(target <= {single * 1e3:g} ms: {_verdict(checks[3])})"
         )
     robots = FRAME / fig["t_batch"]
     print(
@@ -183,4 +213,10 @@ def main(argv: list[str] | None = None, prog: str = "contirob bench identify") -
     for robot, K in ROBOTS:
         checks += _print_robot(bench_robot(robot, K, args.limit, args.repeat, args.single))
     print(f"all targets: {_verdict(all(checks))} ({sum(checks)}/{len(checks)})")
+    p3: list[bool] = []
+    for variant in ("tangent", "tangent+warm"):
+        for robot, K in ROBOTS:
+            fig = bench_robot(robot, K, args.limit, args.repeat, args.single, variant)
+            p3 += _print_robot(fig)
+    print(f"protocol-3 solver targets: {_verdict(all(p3))} ({sum(p3)}/{len(p3)})")
     return 0
