@@ -17,7 +17,8 @@ Prints, on one core of this machine:
   pass against the forward integration of the same nodes: the like-for-like cost of the
   arithmetic); and forward finite differences (2K + 1 forward evaluations, timed as one stacked
   ``evaluate`` call);
-- the protocol-3 Jacobian (:func:`~contirob_gym.kinematics.evaluate_tangent`, the kernel of
+- with ``--protocol3``, the protocol-3 Jacobian
+  (:func:`~contirob_gym.kinematics.evaluate_tangent`, the kernel of
   :mod:`contirob_gym.kinematics._tangent`) against the same ``evaluate``, beside the frozen
   protocol-3 cost ``JACOBIAN_COST_BY_K`` (:mod:`contirob_gym.protocols.protocol3.costs`), and its
   largest difference from the published analytic Jacobian;
@@ -268,6 +269,11 @@ def kinematics_main(argv: list[str] | None = None, prog: str = "contirob bench k
     parser.add_argument("--repeat", type=int, default=7, help="timing repeats; best is kept")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random coefficients")
     parser.add_argument(
+        "--protocol3",
+        action="store_true",
+        help="also time the protocol-3 Jacobian (evaluate_tangent) against its frozen costs",
+    )
+    parser.add_argument(
         "--timer",
         choices=sorted(TIMERS),
         default="wall",
@@ -354,13 +360,14 @@ def kinematics_main(argv: list[str] | None = None, prog: str = "contirob bench k
             f"analytic {j['fd'] / j['jac']:.2f}x as fast, max |J_fd - J| {j['fd_error']:.1e})"
         )
         frozen = JACOBIAN_COST_BY_K.get(K)
-        print(
-            f"         protocol 3 (tangent)    {args.batch / j['tan']:12,.0f} Jacobians/s   "
-            f"{j['tan_ratio']:5.2f} x evaluate, ceil {math.ceil(j['tan_ratio'])}, frozen "
-            f"JACOBIAN_COST_BY_K[{K}] = {frozen}   (target Jacobian <= 3x forward: "
-            f"{verdict(j['tan_ratio'] <= JACOBIAN_TARGET)}; max |J - J_published| / max |J| "
-            f"{j['tan_error']:.1e})"
-        )
+        if args.protocol3:
+            print(
+                f"         protocol 3 (tangent)    {args.batch / j['tan']:12,.0f} Jacobians/s   "
+                f"{j['tan_ratio']:5.2f} x evaluate, ceil {math.ceil(j['tan_ratio'])}, frozen "
+                f"JACOBIAN_COST_BY_K[{K}] = {frozen}   (target Jacobian <= 3x forward: "
+                f"{verdict(j['tan_ratio'] <= JACOBIAN_TARGET)}; max |J - J_published| / max |J| "
+                f"{j['tan_error']:.1e})"
+            )
 
     tf = torch_figures(args.batch, args.repeat)
     if tf is None:  # pragma: no cover - torch is a dependency

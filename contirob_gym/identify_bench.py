@@ -15,11 +15,12 @@ single-threaded; the process is pinned to one CPU, and torch is not involved):
 Targets: median ratio <= 1.01, success >= 99 %, <= 0.2 ms per shape batched, <= 2 ms
 for one shape per call. Each is reported PASS or FAIL; timings are figures, never test assertions.
 
-Each robot is then run twice more on the protocol-3 solver (``identify(..., method="tangent")``:
-the fused Jacobian, blocks as wide as the instruction set suits, a scalar path for one shape),
-cold and with the amortised warm start (:class:`~contirob_gym.identification.WarmStart` of the
-robot's v0 train optima), against the speed targets of issue 24 item 5 (batched <= 0.02 ms per
-shape, one shape <= 0.15 ms) at the same accuracy targets.
+With ``--protocol3`` each robot is then run twice more on the protocol-3 solver
+(``identify(..., method="tangent")``: the fused Jacobian, blocks as wide as the instruction set
+suits, a scalar path for one shape), cold and with the amortised warm start
+(:class:`~contirob_gym.identification.WarmStart` of the robot's v0 train optima), against the
+speed targets of issue 24 item 5 (batched <= 0.02 ms per shape, one shape <= 0.15 ms) at the
+same accuracy targets.
 """
 
 from __future__ import annotations
@@ -197,6 +198,11 @@ def main(argv: list[str] | None = None, prog: str = "contirob bench identify") -
     parser.add_argument(
         "--single", type=int, default=50, help="shapes in the one-shape-per-call loop"
     )
+    parser.add_argument(
+        "--protocol3",
+        action="store_true",
+        help="also run identify(method='tangent'), cold and warm-started",
+    )
     args = parser.parse_args(argv)
     if args.limit is not None and args.limit < 1:
         parser.error("--limit must be >= 1")
@@ -213,6 +219,8 @@ def main(argv: list[str] | None = None, prog: str = "contirob bench identify") -
     for robot, K in ROBOTS:
         checks += _print_robot(bench_robot(robot, K, args.limit, args.repeat, args.single))
     print(f"all targets: {_verdict(all(checks))} ({sum(checks)}/{len(checks)})")
+    if not args.protocol3:
+        return 0
     p3: list[bool] = []
     for variant in ("tangent", "tangent+warm"):
         for robot, K in ROBOTS:

@@ -7,8 +7,8 @@ Magnus steps in :mod:`contirob_gym.kinematics._tangent`) over the time of one ba
 evaluation (:func:`contirob_gym.kinematics.evaluate` without the Jacobian), measured in one
 process, rounded up. Measured by::
 
-    contirob bench kinematics --timer cpu --repeat 11            # lines "protocol 3 (tangent)"
-    NUMBA_CPU_NAME=haswell contirob bench kinematics --timer cpu --repeat 11
+    contirob bench kinematics --protocol3 --timer cpu --repeat 11    # "protocol 3 (tangent)"
+    NUMBA_CPU_NAME=haswell contirob bench kinematics --protocol3 --timer cpu --repeat 11
 
 on batches of 1024, the functions timed in turn, best of 11 rounds, on the thread's CPU clock (the
 machine was shared: wall-clock ratios of the same kernels moved between 2.9 and 7.5 with the
