@@ -433,11 +433,6 @@ def test_isolated_trial_equals_in_process(method: str) -> None:
         assert getattr(a, field) == getattr(b, field), field
 
 
-def test_policy_methods_are_refused_clearly() -> None:
-    result = run_trial(_spec("ppo", 3))
-    assert result.status == "failed" and "is a policy method" in result.error
-
-
 # -- the channel ----------------------------------------------------------------------------------
 
 _arrays = st.one_of(

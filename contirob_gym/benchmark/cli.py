@@ -160,7 +160,7 @@ def run_main(argv: list[str], prog: str = "contirob run") -> int:
     print()
     print(f"## {config.name}: {config.task}/{config.split}, budget {config.budget}")
     print()
-    curves = read_curves(outcome.store_path) if config.protocol == 2 else None
+    curves = read_curves(outcome.store_path) if config.protocol >= 2 else None
     print(results_table(outcome.rows, protocol=config.protocol, curves=curves,
                         budgets=config.budgets))  # fmt: skip
     print()

@@ -173,7 +173,7 @@ def main(argv: list[str], prog: str = "contirob leaderboard") -> int:
         if args.export is not None:
             costs = _parse_costs(args.training_cost, parser)
             path = export_run(args.export, args.root, args.name, costs)
-            rows = read_any(path)[1].rows
+            rows = _exported_rows(path)
             failed = sum(r["status"] != "ok" for r in rows)
             print(f"exported {len(rows)} trials to {path}")
             if failed:
@@ -209,10 +209,26 @@ def main(argv: list[str], prog: str = "contirob leaderboard") -> int:
                 print(f"{prog}: measured page does not hold: {why}; run `{prog}`",
                       file=sys.stderr)  # fmt: skip
             measured_stale = bool(problems)
+    from contirob_gym.protocols.protocol3 import board as board3
+
+    try:  # protocol 3's pages (leaderboards/protocol3/), from raw/protocol3/*.csv.gz
+        protocol3_stale = board3.leaderboard(args.root, check=args.check)
+    except RawResultsError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 2
     if stale:
         for path in stale:
             print(f"{prog}: {path} is stale or missing; run `{prog}`", file=sys.stderr)
-    return 1 if stale or measured_stale or (args.check and orphans) else 0
+    return 1 if stale or measured_stale or protocol3_stale or (args.check and orphans) else 0
+
+
+def _exported_rows(path: Path) -> list[dict]:
+    """The rows of an exported raw file of any protocol."""
+    if path.parent.name == "protocol3":
+        from contirob_gym.protocols.protocol3.raw import read_raw as read_raw3
+
+        return read_raw3(path).rows
+    return read_any(path)[1].rows
 
 
 def orphan_pages(root: str | Path, texts: dict[Path, str]) -> list[Path]:

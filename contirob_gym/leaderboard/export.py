@@ -195,8 +195,10 @@ def export_run(
     """Write ``<root>/raw/<name>.csv`` from a run folder; returns its path.
 
     The run's stored config decides the format: protocol 1 (this module's rows,
-    :data:`~contirob_gym.leaderboard.raw.COLUMNS`) or protocol 2
-    (:mod:`~contirob_gym.leaderboard.export_v2`, :data:`~contirob_gym.leaderboard.raw_v2.COLUMNS`).
+    :data:`~contirob_gym.leaderboard.raw.COLUMNS`), protocol 2
+    (:mod:`~contirob_gym.leaderboard.export_v2`, :data:`~contirob_gym.leaderboard.raw_v2.COLUMNS`)
+    or protocol 3 (:func:`contirob_gym.protocols.protocol3.board.export`:
+    ``<root>/raw/protocol3/<name>.csv.gz``).
 
     Parameters
     ----------
@@ -225,6 +227,13 @@ def export_run(
 
             rows, invocations = run_rows_v2(run_dir, store, training_costs)
             return write_export_v2(run_dir, rows, invocations, root, _stem(name, config, run_dir))
+        protocol = run_protocol(config)
+    if protocol == 3:  # its own package: rows with coefficients and curves
+        from contirob_gym.protocols.protocol3.board import export
+
+        if training_costs:
+            raise ExportError("protocol 3 reads training costs from the models' records")
+        return export(run_dir, root, name)
     rows, invocations, config = run_rows(run_dir, training_costs)
     name = _stem(name, config, run_dir)
     return write_export(

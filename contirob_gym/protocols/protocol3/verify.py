@@ -28,7 +28,6 @@ target and repeat), 2 when the file cannot be read (its first problem as ``file:
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import math
 import sys
@@ -139,7 +138,10 @@ def _row_problems(row: dict, mse1: float, mse2: float, optimum: float, box: tupl
     if row["budgeted"] and row["evaluations"] > row["budget"]:
         out.append(f"evaluations {row['evaluations']} exceed the budget {row['budget']}")
     curve = row["curve"]
-    fits = [p[1] for p in curve]
+    # the best-so-far is of what the method saw: on a noisy task the reading's fitness (the
+    # "seen" column), whose improvements may raise the truth's
+    seen = row.get("seen")
+    fits = list(seen) if seen else [p[1] for p in curve]
     if any(b > a for a, b in itertools.pairwise(fits)):
         out.append("the best-so-far curve increases")
     if curve[-1][0] > row["evaluations"]:
@@ -218,24 +220,10 @@ def _table(checks: list[RowCheck]) -> str:
 
 def main(argv: list[str] | None = None, prog: str = "contirob verify") -> int:
     """``contirob verify RAW [--sample N] [--seed S]``; returns the exit code."""
+    from contirob_gym.commands.verify import verify_parser
     from contirob_gym.leaderboard._common import RawResultsError
 
-    parser = argparse.ArgumentParser(
-        prog=prog,
-        description="Re-evaluate a seeded sample of a protocol-3 raw file's rows independently "
-        "of the run: the target rebuilt from the dataset, the stored coefficients evaluated by "
-        "the torch twin of the model, the recorded fitness, MSE1, MSE2, optimum, budget and "
-        "best-so-far curve checked. Exit code 0: every sampled row verifies; 1: a mismatch "
-        "(named by file:line); 2: the file cannot be read.",
-    )
-    parser.add_argument("raw", help="protocol-3 raw results file (.csv or .csv.gz)")
-    parser.add_argument(
-        "--sample",
-        type=int,
-        default=DEFAULT_SAMPLE,
-        help=f"rows to re-evaluate (default {DEFAULT_SAMPLE}; all if fewer)",
-    )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the sample (default 0)")
+    parser = verify_parser(prog)
     args = parser.parse_args(argv)
     if args.sample < 1 or args.seed < 0:
         parser.error("--sample must be >= 1 and --seed >= 0")
