@@ -514,3 +514,26 @@ def test_guard_rules_for_paths(tmp_path: Path) -> None:
     assert "another process" in isolation._refused_path("/proc/1/mem", folders, own, names)
     assert isolation._refused_path(f"/proc/{own}/status", folders, own, names) is None
     assert isolation._refused_path(str(tmp_path / "model.pt"), folders, own, names) is None
+
+
+# -- protocol 3's Jacobian: its own kernel, charged its own cost -----------------------------------
+
+
+@pytest.mark.parametrize(("protocol", "cost", "kernel"), [(2, 6, "fused"), (3, 4, "tangent")])
+def test_a_jacobian_is_charged_its_protocols_cost(protocol: int, cost: int, kernel: str) -> None:
+    from contirob_gym.benchmark.runner import counted_problem, make_problem
+    from contirob_gym.kinematics import evaluate
+
+    spec = _spec("gauss-newton", protocol)
+    problem, _, truth = make_problem(spec)
+    counted = counted_problem(spec, problem, truth)
+    assert (counted.jacobian_cost, problem.jacobian_kernel) == (cost, kernel)
+    X = np.zeros((2, problem.space.dim))
+    ev = counted.evaluate(X, jacobian=True)
+    assert counted.used == 2 * cost
+    ref = evaluate(X, problem.ideal_points, problem.ideal_tcp, problem.length, K=3, jacobian=True)
+    assert np.array_equal(ev.residuals, ref.residuals)  # the values are the same bits
+    np.testing.assert_allclose(ev.jacobian, ref.jacobian, rtol=1e-12, atol=1e-14)
+    result = run_trial(dataclasses.replace(spec, budget=20))
+    assert result.status == "ok", result.error
+    assert result.evaluations <= 20

@@ -80,6 +80,10 @@ class CountedProblem:
     curve: list[tuple[int, float, float, float]] = field(default_factory=list)
     seen_curve: list[float] = field(default_factory=list)
     generations: list[Generation] = field(default_factory=list)
+    #: Evaluations one residual Jacobian is charged: the protocol's constant (protocols 1 and 2:
+    #: :data:`~contirob_gym.kinematics.JACOBIAN_COST`; protocol 3: per K,
+    #: :data:`contirob_gym.protocols.protocol3.costs.JACOBIAN_COST_BY_K`).
+    jacobian_cost: int = JACOBIAN_COST
 
     def __post_init__(self) -> None:
         if self.budget is not None and (isinstance(self.budget, bool) or int(self.budget) < 1):
@@ -96,7 +100,7 @@ class CountedProblem:
         return self.budget is not None and self.used >= self.budget
 
     def evaluate(self, X: np.ndarray, *, jacobian: bool = False) -> Evaluation:
-        """Evaluate a batch ``X (n, 2K)``, counting ``n`` evaluations, or ``n * JACOBIAN_COST``
+        """Evaluate a batch ``X (n, 2K)``, counting ``n`` evaluations, or ``n * jacobian_cost``
         with ``jacobian=True`` (the evaluation then carries the residual Jacobian).
 
         Raises
@@ -105,7 +109,7 @@ class CountedProblem:
             If the charge exceeds the remaining budget (nothing is evaluated then).
         """
         X = self.problem.space.check(X)
-        cost = JACOBIAN_COST if jacobian else 1
+        cost = self.jacobian_cost if jacobian else 1
         self._reserve(X.shape[0] * cost)
         ev = self.problem.evaluate_batch(X, jacobian=jacobian)
         self._observe(X, ev.mse1, ev.mse2, cost)

@@ -148,6 +148,11 @@ class ShapeFitProblem(Problem):
         self.n_segments = int(n_segments)
         #: The task's sensing contract when built by :meth:`from_task` (else ``None``).
         self.sensing: Sensing | None = None
+        #: Which kernel computes a Jacobian: ``"fused"`` (protocols 1 and 2,
+        #: :func:`~contirob_gym.kinematics.evaluate`) or ``"tangent"`` (protocol 3,
+        #: :func:`~contirob_gym.kinematics.evaluate_tangent`, for all eight points sensed; the
+        #: values are the same, the Jacobian's last bits differ).
+        self.jacobian_kernel = "fused"
 
     @classmethod
     def from_task(
@@ -185,6 +190,13 @@ class ShapeFitProblem(Problem):
         evaluation also carries ``dr/dc``, shape ``(n, 27, 2K)`` (the analytic Jacobian).
         """
         arr = self.space.check(X)
+        if jacobian and self.jacobian_kernel == "tangent" and self.mask is None:
+            from contirob_gym.kinematics import evaluate_tangent
+
+            return evaluate_tangent(
+                arr, self.ideal_points, self.ideal_tcp, self.length, self.n_segments,
+                K=self.space.K,
+            )  # fmt: skip
         return evaluate(
             arr,
             self.ideal_points,

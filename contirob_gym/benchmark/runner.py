@@ -224,6 +224,23 @@ def _serve(
     return None if served is None else (served[0], Feedback(served[1], opt.information))
 
 
+def counted_problem(
+    spec: TrialSpec, problem: ShapeFitProblem, truth: ShapeFitProblem | None
+) -> CountedProblem:
+    """The trial's counter over its problem, charging a Jacobian its protocol's cost: protocols
+    1 and 2 :data:`~contirob_gym.kinematics.JACOBIAN_COST` (the fused kernel), protocol 3
+    :func:`~contirob_gym.protocols.protocol3.costs.jacobian_cost` of ``K`` (its own kernel,
+    :func:`~contirob_gym.kinematics.evaluate_tangent`). Shared by the in-process and the
+    isolated drives, so a trial's numbers do not depend on which ran it."""
+    cost = JACOBIAN_COST
+    if spec.protocol >= 3:
+        from contirob_gym.protocols.protocol3.costs import jacobian_cost
+
+        problem.jacobian_kernel = "tangent"
+        cost = jacobian_cost(problem.space.K)
+    return CountedProblem(problem, spec.budget, truth=truth, jacobian_cost=cost)
+
+
 def serve_batch(
     name: str, information: str, counted: CountedProblem, X: np.ndarray, jac: bool
 ) -> tuple[np.ndarray, Evaluation] | None:
@@ -238,7 +255,7 @@ def serve_batch(
             "class 'gradient' may"
         )
     X = counted.problem.space.check(X, name=f"{name}.ask()")
-    cost = JACOBIAN_COST if jac else 1
+    cost = counted.jacobian_cost if jac else 1
     left = counted.remaining
     if left is not None and X.shape[0] * cost > left:
         fit = left // cost
@@ -330,7 +347,7 @@ def run_in_process(spec: TrialSpec) -> TrialResult:
         problem, optimum, truth = make_problem(spec)
         info = get_method(spec.method)
         settings = info.settings_cls(**spec.settings)
-        counted = CountedProblem(problem, spec.budget, truth=truth)
+        counted = counted_problem(spec, problem, truth)
         start = time.perf_counter()
         seed = np.random.SeedSequence(spec.entropy)
         opt = info.cls(problem.space, spec.budget, seed, settings, repeat=spec.repeat)

@@ -69,14 +69,15 @@ def _lane_width() -> int:
     AMD EPYC (znver3) 8-10 % faster than 16, and 64 slower again, its working set exceeding the
     32 KB L1 cache). Each lane's arithmetic is the same at every width, so the width changes
     speed only, never a value (tested)."""
-    features = numba.config.CPU_FEATURES or ""
-    name = (numba.config.CPU_NAME or "host").lower()
+    cpu_name = getattr(numba.config, "CPU_NAME", None)
+    features = getattr(numba.config, "CPU_FEATURES", None) or ""
+    name = (cpu_name or "host").lower()
     if name == "host" or not features:
-        import llvmlite.binding as ll
+        import llvmlite.binding as ll  # type: ignore[import-untyped]
 
         if name == "host":
             name = ll.get_host_cpu_name().lower()
-        if not features and numba.config.CPU_NAME is None:
+        if not features and cpu_name is None:
             features = ll.get_host_cpu_features().flatten()
     avx512 = "+avx512f" in features or (not features and "avx512" in name)
     return 16 if avx512 else 32

@@ -813,9 +813,13 @@ def run_isolated(spec: TrialSpec, wall_limit: float | None = None) -> TrialResul
         Read off the parent's counter only (``failed`` with the reason when the worker's method
         raised, the worker died, timed out or broke the channel protocol).
     """
-    from contirob_gym.benchmark.observer import CountedProblem
     from contirob_gym.benchmark.protocol import get_method
-    from contirob_gym.benchmark.runner import TrialResult, make_problem, trial_result
+    from contirob_gym.benchmark.runner import (
+        TrialResult,
+        counted_problem,
+        make_problem,
+        trial_result,
+    )
 
     limit = WALL_LIMIT_S if wall_limit is None else float(wall_limit)
     try:
@@ -827,7 +831,7 @@ def run_isolated(spec: TrialSpec, wall_limit: float | None = None) -> TrialResul
                 "the target's reading, which an isolated worker sends amortised methods only"
             )
         info.settings_cls(**spec.settings)  # a bad setting fails here, in the parent
-        counted = CountedProblem(problem, spec.budget, truth=truth)
+        counted = counted_problem(spec, problem, truth)  # protocol 3's Jacobian kernel and cost
         start = time.perf_counter()
         _drive(spec, info, counted, optimum, limit)
         wall = time.perf_counter() - start
