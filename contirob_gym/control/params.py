@@ -30,8 +30,8 @@ class ControllerParams:
     (``T = 0.08 s``, ``dt = 0.02 s``) with crossover ``8 rad/s``, phase margin ``60 deg`` and a
     flat phase at the crossover (the phase margin stays within a few degrees of 60 for static
     gain errors from 0.5x to 2x). ``contirob bench control`` measures how many samples the
-    trajectories take to settle with them. The tension limits suit the Rao et al. (2021) robots of :mod:`contirob_gym.physics`
-    (5 N on one tendon bends a 0.2 m segment by about 1 rad).
+    trajectories take to settle with them. The tension limits suit the Rao et al. (2021) robots
+    of :mod:`contirob_gym.physics` (5 N on one tendon bends a 0.2 m segment by about 1 rad).
 
     Attributes
     ----------
