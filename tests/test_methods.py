@@ -19,7 +19,11 @@ from contirob_gym.kinematics import JACOBIAN_COST
 from contirob_gym.tasks import get_task
 
 ROOT = Path(__file__).resolve().parent.parent
-BLACK_BOX = sorted(n for n, m in REGISTRY.items() if m.cls.kind == "ask-tell")
+#: The package's own methods. Test modules that run isolated protocol-3 trials register their
+#: adapters at import (the isolated worker finds an adapter by importing its module), so the
+#: registry may also hold those while the suite runs.
+SHIPPED = {n: m for n, m in REGISTRY.items() if m.cls.__module__.startswith("contirob_gym.")}
+BLACK_BOX = sorted(n for n, m in SHIPPED.items() if m.cls.kind == "ask-tell")
 TINY = {
     "least-squares": {"n_starts": 2, "max_nfev": 60},
     # the amortised methods' base configs are the paper task's; these trials are synthetic
@@ -43,12 +47,15 @@ def spec_for(name: str, budget: int = 30, repeat: int = 0) -> TrialSpec:
 
 
 def test_registry_holds_exactly_the_shipped_methods():
-    """The issue's methods are registered, and every registered name is a shipped method with its
-    config: tests register their own methods only for the duration of a test, never at import."""
+    """The issue's methods are registered, and every package method is shipped with its config;
+    any other registered adapter is a test module's (the isolation tests register theirs at
+    import, for their workers to find)."""
     expected = {"random", "nsga2-paper", "nsga2", "cmaes", "nelder-mead",
                 "differential-evolution", "least-squares"}  # fmt: skip
-    assert expected <= set(REGISTRY)
-    for name in REGISTRY:
+    assert expected <= set(SHIPPED)
+    for name, info in REGISTRY.items():  # an adapter from outside the package is a test module's
+        assert name in SHIPPED or info.cls.__module__.split(".")[-1].startswith("test_"), name
+    for name in SHIPPED:
         path = ROOT / "configs" / "methods" / f"{name}.yaml"
         if not path.exists():  # a protocol-3-only method ships its configs per task there
             path = ROOT / "configs" / "methods" / "protocol3" / f"{name}-paper.yaml"
@@ -130,7 +137,7 @@ def test_ppo_changes_no_process_wide_torch_threads(monkeypatch):
 
 RECAST = sorted(
     name
-    for name, info in REGISTRY.items()
+    for name, info in SHIPPED.items()
     if issubclass(info.cls, RecastOptimizer) and info.budgeted
 )
 
