@@ -106,7 +106,11 @@ def test_batch_and_broadcast_independence():
     assert np.array_equal(many.jacobian[5], evaluate_tangent(c[0], q[5], t[5]).jacobian)
 
 
-@pytest.mark.parametrize("width", [1, 4, 16])
+@pytest.mark.parametrize(
+    "width",
+    # each width compiles the kernel afresh (~15 s); one other width stays in the default run
+    [pytest.param(1, marks=pytest.mark.slow), pytest.param(4, marks=pytest.mark.slow), 16],
+)
 def test_lane_width_changes_no_value(width):
     """Every lane runs the same arithmetic: other widths give the LANES-wide kernel's bytes."""
 
