@@ -35,9 +35,10 @@ from contirob_gym import datasets
 from contirob_gym.benchmark.observer import CountedProblem
 from contirob_gym.benchmark.problem import ShapeFitProblem
 from contirob_gym.benchmark.protocol import Feedback, Optimizer, register
-from contirob_gym.benchmark.runner import TrialSpec, run_in_process, run_trial, trial_seed
+from contirob_gym.benchmark.runner import TrialSpec, run_in_process, run_trial
 from contirob_gym.protocols.protocol3 import isolation
 from contirob_gym.tasks import get_task
+from tests._trial_helpers import trial_spec
 
 BUDGET = 50
 TASK = "paper"
@@ -46,22 +47,7 @@ TASK = "paper"
 def _spec(
     method: str, protocol: int, index: int = 0, budget: int = BUDGET, **settings
 ) -> TrialSpec:
-    shapes = get_task(TASK, protocol).targets("test")
-    tid = str(shapes.ids[index].item())
-    return TrialSpec(
-        label=method,
-        method=method,
-        settings=dict(settings),
-        task=TASK,
-        split="test",
-        target_index=index,
-        target_id=tid,
-        repeat=0,
-        budget=budget,
-        entropy=trial_seed(0, method, tid, 0),
-        config_hash="test",
-        protocol=protocol,
-    )
+    return trial_spec(method, settings, task=TASK, index=index, budget=budget, protocol=protocol)
 
 
 def _optimum(protocol: int, index: int = 0) -> float:

@@ -39,11 +39,12 @@ from contirob_gym.benchmark.cli import train_ppo_main
 from contirob_gym.benchmark.config import load_method_config
 from contirob_gym.benchmark.methods.ppo import PPOAgent, PPOSettings
 from contirob_gym.benchmark.protocol import Feedback, Optimizer, register
-from contirob_gym.benchmark.runner import TrialSpec, run_in_process, run_trial, trial_seed
+from contirob_gym.benchmark.runner import TrialSpec, run_in_process, run_trial
 from contirob_gym.envs import TargetReading
 from contirob_gym.envs.continuum_fit import ContinuumFitEnv
 from contirob_gym.protocols.protocol3 import references
 from contirob_gym.tasks import get_task
+from tests._trial_helpers import trial_spec
 
 ENV_ID = "ContinuumFitPhysical-v1"
 TINY = {"total_timesteps": 256, "n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1,
@@ -55,22 +56,7 @@ MAX_STEP = 0.2
 
 def _spec(method: str, settings: dict, task: str = "paper", index: int = 1,
           budget: int = 50, protocol: int = 3) -> TrialSpec:  # fmt: skip
-    shapes = get_task(task, protocol).targets("test")
-    tid = str(shapes.ids[index].item())
-    return TrialSpec(
-        label=method,
-        method=method,
-        settings=dict(settings),
-        task=task,
-        split="test",
-        target_index=index,
-        target_id=tid,
-        repeat=0,
-        budget=budget,
-        entropy=trial_seed(0, method, tid, 0),
-        config_hash="test",
-        protocol=protocol,
-    )
+    return trial_spec(method, settings, task=task, index=index, budget=budget, protocol=protocol)
 
 
 def _reading(task: str, index: int) -> TargetReading:
